@@ -1,0 +1,325 @@
+"""Rig configuration: frozen pydantic models for ``config/*.toml``.
+
+Robot geometry (DH table, limits, capsules, named poses), the rig's devices, the servo loop and
+the simulated world are data, not code. Every physical field carries its unit in its name.
+Loading layers TOML files over the defaults; a bad value is refused with the file, the field
+and the reason (:class:`ConfigError`).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+DEFAULT_FILES = ("arm.toml", "rig.toml", "servo.toml", "sim.toml")
+
+Vec3 = tuple[float, float, float]
+NJOINTS = 5
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class DHLink(_Frozen):
+    """One row of the standard DH table: A_i = Rz(theta) Tz(d) Tx(a) Rx(alpha), theta = q_i."""
+
+    a_m: float
+    alpha_rad: float
+    d_m: float
+
+
+class JointLimits(_Frozen):
+    name: str
+    min_rad: float
+    max_rad: float
+    max_speed_rad_s: Annotated[float, Field(gt=0)]
+    max_accel_rad_s2: Annotated[float, Field(gt=0)]
+
+    @model_validator(mode="after")
+    def _ordered(self) -> JointLimits:
+        if not self.min_rad < self.max_rad:
+            raise ValueError(f"joint {self.name}: min_rad must be below max_rad")
+        return self
+
+
+class Capsule(_Frozen):
+    """A capsule fixed to DH frame ``link`` (0 = base): segment p0..p1 in that frame, radius."""
+
+    name: str
+    link: Annotated[int, Field(ge=0, le=NJOINTS)]
+    p0_m: Vec3
+    p1_m: Vec3
+    radius_m: Annotated[float, Field(gt=0, le=0.5)]
+    # static parts (the base) never move relative to the world: left out of world checks.
+    world_check: bool = True
+    group: str = ""
+
+
+class GripperConfig(_Frozen):
+    max_opening_m: Annotated[float, Field(gt=0, le=0.1)] = 0.070
+    speed_m_s: Annotated[float, Field(gt=0)] = 0.03
+
+
+class PtuMount(_Frozen):
+    """Where the pan/tilt unit sits on the forearm (DH frame 3)."""
+
+    # position of the PTU rotation centre in frame 3
+    origin_link3_m: Vec3 = (-0.110, -0.075, 0.0)
+    # pan axis in frame 3 (unit vector); pan 0 / tilt 0 looks along +x of frame 3 (the forearm)
+    pan_axis_link3: Vec3 = (0.0, -1.0, 0.0)
+
+
+class ArmConfig(_Frozen):
+    dh: list[DHLink]
+    joints: list[JointLimits]
+    # Cartesian (xyz mode) speed caps; the vendor planner caps linear speed at 0.20 m/s
+    max_tcp_speed_m_s: Annotated[float, Field(gt=0, le=0.6)] = 0.20
+    max_tool_rate_rad_s: Annotated[float, Field(gt=0)] = 1.0
+    gripper: GripperConfig = GripperConfig()
+    named_poses: dict[str, list[float]]
+    capsules: list[Capsule]
+    # pairs of capsule groups checked for self-collision
+    self_collision_groups: list[tuple[str, str]] = []
+    ptu_mount: PtuMount = PtuMount()
+    # time the real arm takes to home (the simulated one mimics it)
+    homing_time_s: Annotated[float, Field(ge=0)] = 20.0
+    initialize_time_s: Annotated[float, Field(ge=0)] = 2.0
+
+    @field_validator("dh")
+    @classmethod
+    def _five_links(cls, v: list[DHLink]) -> list[DHLink]:
+        if len(v) != NJOINTS:
+            raise ValueError(f"the DH table needs {NJOINTS} rows, got {len(v)}")
+        return v
+
+    @field_validator("joints")
+    @classmethod
+    def _five_joints(cls, v: list[JointLimits]) -> list[JointLimits]:
+        if len(v) != NJOINTS:
+            raise ValueError(f"need {NJOINTS} joints, got {len(v)}")
+        return v
+
+    @model_validator(mode="after")
+    def _poses_within_limits(self) -> ArmConfig:
+        for name, q in self.named_poses.items():
+            if len(q) != NJOINTS:
+                raise ValueError(f"named pose {name!r} needs {NJOINTS} joint values")
+            for j, (qi, lim) in enumerate(zip(q, self.joints, strict=True)):
+                if not lim.min_rad <= qi <= lim.max_rad:
+                    raise ValueError(f"named pose {name!r}: joint {j} ({lim.name}) out of limits")
+        for required in ("home", "scan"):
+            if required not in self.named_poses:
+                raise ValueError(f"named pose {required!r} is required")
+        groups = {c.group for c in self.capsules}
+        for a, b in self.self_collision_groups:
+            for g in (a, b):
+                if g not in groups:
+                    raise ValueError(f"self_collision_groups names unknown group {g!r}")
+        return self
+
+
+class SerialPort(_Frozen):
+    port: str = ""
+    baud: Annotated[int, Field(gt=0)] = 9600
+    timeout_s: Annotated[float, Field(gt=0, le=10)] = 0.5
+
+
+class DeviceConfig(_Frozen):
+    driver: Literal["sim", "serial"] = "sim"
+    serial: SerialPort = SerialPort()
+
+    @model_validator(mode="after")
+    def _port_for_serial(self) -> DeviceConfig:
+        if self.driver == "serial" and not self.serial.port:
+            raise ValueError("driver 'serial' needs serial.port")
+        return self
+
+
+class ArmDeviceConfig(_Frozen):
+    # the vendor USB controller is reached through its DLL on Windows only; 'sim' elsewhere
+    driver: Literal["sim"] = "sim"
+
+
+class RangeSensorConfig(_Frozen):
+    # voltage -> distance table (GP2D12 curve), volts descending with distance ascending
+    table_v: list[float]
+    table_m: list[float]
+    # A/D: PCF8591 channel and reference
+    adc_channel: Annotated[int, Field(ge=0, le=3)]
+    # sensor position in the PTU head frame (x forward, y left, z up), metres
+    offset_head_m: Vec3
+    min_range_m: float = 0.10
+    max_range_m: float = 0.80
+
+    @model_validator(mode="after")
+    def _table(self) -> RangeSensorConfig:
+        if len(self.table_v) != len(self.table_m) or len(self.table_v) < 2:
+            raise ValueError("table_v and table_m need the same length (at least 2)")
+        if any(b >= a for a, b in zip(self.table_v, self.table_v[1:], strict=False)):
+            raise ValueError("table_v must strictly decrease")
+        if any(b <= a for a, b in zip(self.table_m, self.table_m[1:], strict=False)):
+            raise ValueError("table_m must strictly increase")
+        return self
+
+
+class RangeConfig(DeviceConfig):
+    serial: SerialPort = SerialPort(baud=38400)
+    # 8-bit I2C write address of the PCF8591 A/D behind the BV4221
+    adc_address: Annotated[int, Field(ge=0, le=254)] = 0x90
+    adc_vref_v: Annotated[float, Field(gt=0)] = 5.0
+    sensors: list[RangeSensorConfig]
+
+
+class CameraConfig(_Frozen):
+    driver: Literal["sim", "opencv"] = "sim"
+    left_device: str = "0"
+    right_device: str = "1"
+    baseline_m: Annotated[float, Field(gt=0, le=0.2)] = 0.063
+    hfov_deg: Annotated[float, Field(gt=10, lt=170)] = 63.0
+
+
+class RigConfig(_Frozen):
+    arm: ArmDeviceConfig = ArmDeviceConfig()
+    ptu: DeviceConfig = DeviceConfig()
+    range: RangeConfig
+    cameras: CameraConfig = CameraConfig()
+
+
+class ServoConfig(_Frozen):
+    rate_hz: Annotated[float, Field(ge=50, le=1000)] = 100.0
+    # a command older than this is stale: decelerate to stop
+    command_timeout_s: Annotated[float, Field(gt=0, le=1.0)] = 0.1
+    # a REST jog holds its velocity at most this long
+    max_jog_duration_s: Annotated[float, Field(gt=0, le=1.0)] = 1.0
+    # operator speed setting: fraction of the maximum joint/TCP speed
+    speed_levels: list[Annotated[float, Field(gt=0, le=1)]] = [0.1, 0.25, 0.5, 0.75, 1.0]
+    default_speed_level: int = 1
+    # deceleration used for stops, as a fraction of each joint's max acceleration
+    stop_decel_fraction: Annotated[float, Field(gt=0, le=1)] = 1.0
+    # pose moves (goto) settle when every joint is within this of the goal
+    goto_tolerance_rad: Annotated[float, Field(gt=0, le=0.05)] = 0.002
+
+    @model_validator(mode="after")
+    def _levels(self) -> ServoConfig:
+        if not 0 <= self.default_speed_level < len(self.speed_levels):
+            raise ValueError("default_speed_level must index speed_levels")
+        if sorted(self.speed_levels) != list(self.speed_levels):
+            raise ValueError("speed_levels must increase")
+        return self
+
+
+class Primitive(_Frozen):
+    """An analytic primitive of the simulated world."""
+
+    kind: Literal["plane", "box", "cylinder", "sphere"]
+    name: str
+    # plane: point and normal; box: centre, half extents (axis aligned), yaw about z;
+    # cylinder: centre of the axis, axis (unit), radius, half length; sphere: centre, radius
+    centre_m: Vec3 = (0.0, 0.0, 0.0)
+    normal: Vec3 = (0.0, 0.0, 1.0)
+    half_extents_m: Vec3 = (0.1, 0.1, 0.1)
+    yaw_rad: float = 0.0
+    axis: Vec3 = (0.0, 0.0, 1.0)
+    radius_m: float = 0.05
+    half_length_m: float = 0.5
+
+
+class WorldConfig(_Frozen):
+    primitives: list[Primitive]
+
+
+class SimConfig(_Frozen):
+    # simulated seconds per real second; 1 = real time (the console's default)
+    time_scale: Annotated[float, Field(gt=0, le=1000)] = 1.0
+    seed: int = 0
+    # range sensor noise (standard deviation of the output voltage)
+    range_noise_v: Annotated[float, Field(ge=0, le=0.5)] = 0.01
+    # GP2D12 beam half-angle (the beam is narrow, a few degrees)
+    range_beam_half_angle_rad: Annotated[float, Field(ge=0, le=0.2)] = 0.02
+    world: WorldConfig
+
+
+class StorageConfig(_Frozen):
+    db_path: str = "rigconsole.db"
+
+
+class ConsoleConfig(_Frozen):
+    arm: ArmConfig
+    rig: RigConfig
+    servo: ServoConfig = ServoConfig()
+    sim: SimConfig
+    storage: StorageConfig = StorageConfig()
+
+
+class ConfigError(ValueError):
+    """A configuration file was refused: which file, which field, why."""
+
+
+def _deep_merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in top.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict) and key != "world":
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{path}: file not found") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+
+
+def load_config(extra: Path | None = None, config_dir: Path = DEFAULT_CONFIG_DIR) -> ConsoleConfig:
+    """Load the default files from ``config_dir`` and layer ``extra`` over them.
+
+    A ``[sim.world]`` table in ``extra`` replaces the default world whole.
+    """
+    merged: dict[str, Any] = {}
+    sources: dict[str, Path] = {}
+    paths = [config_dir / name for name in DEFAULT_FILES]
+    if extra is not None:
+        paths.append(extra)
+    for path in paths:
+        data = _read_toml(path)
+        for key in data:
+            sources[key] = path
+        merged = _deep_merge(merged, data)
+    try:
+        return ConsoleConfig.model_validate(merged)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"])
+        top = str(err["loc"][0]) if err["loc"] else ""
+        src = sources.get(top, paths[-1])
+        if extra is not None and _mentions(extra, err["loc"]):
+            src = extra
+        raise ConfigError(f"{src}: field {loc}: {err['msg']}") from exc
+
+
+def _mentions(path: Path, loc: tuple[int | str, ...]) -> bool:
+    data: Any = _read_toml(path)
+    for part in loc:
+        if isinstance(data, dict) and part in data:
+            data = data[part]
+        elif isinstance(data, list) and isinstance(part, int) and part < len(data):
+            data = data[part]
+        else:
+            return False
+    return True
+
+
+def deg(x: float) -> float:
+    """Degrees to radians, for readable defaults."""
+    return math.radians(x)
