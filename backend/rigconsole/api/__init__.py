@@ -1,0 +1,1 @@
+"""The HTTP face: REST under /api, WebSockets, auth and roles."""

@@ -1,0 +1,39 @@
+"""Map the console's typed errors to HTTP: 422 bad values, 409 state conflicts, 503 devices.
+The server never answers 500 to a client's mistake."""
+
+from __future__ import annotations
+
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
+
+from rigconsole.errors import BadRequest, Conflict
+from rigconsole.hardware.errors import DeviceError, NotReady
+from rigconsole.kinematics.arm import IKError
+
+
+def _body(error: str, detail: str, **extra: object) -> dict[str, object]:
+    return {"error": error, "detail": detail, **extra}
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(BadRequest)
+    async def _bad(_: Request, exc: BadRequest) -> JSONResponse:
+        return JSONResponse(_body("bad_request", str(exc), field=exc.field), status_code=422)
+
+    @app.exception_handler(IKError)
+    async def _ik(_: Request, exc: IKError) -> JSONResponse:
+        return JSONResponse(_body("unreachable", str(exc)), status_code=422)
+
+    @app.exception_handler(Conflict)
+    async def _conflict(_: Request, exc: Conflict) -> JSONResponse:
+        return JSONResponse(_body("conflict", str(exc)), status_code=409)
+
+    @app.exception_handler(NotReady)
+    async def _not_ready(_: Request, exc: NotReady) -> JSONResponse:
+        return JSONResponse(_body("not_ready", str(exc)), status_code=409)
+
+    @app.exception_handler(DeviceError)
+    async def _device(_: Request, exc: DeviceError) -> JSONResponse:
+        return JSONResponse(
+            _body("device_fault", str(exc), device=exc.device), status_code=503
+        )

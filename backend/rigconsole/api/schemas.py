@@ -1,0 +1,110 @@
+"""Request and response bodies. Every physical field says its unit (in its name and its
+description), so /docs documents the API completely."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Fraction = Annotated[float, Field(ge=-1.0, le=1.0, allow_inf_nan=False)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class JogRequest(_Strict):
+    mode: Literal["joint", "xyz"] = Field(
+        description="joint: base, shoulder, elbow, pitch, roll; xyz: x, y, z (base frame), "
+        "then tool pitch and roll"
+    )
+    velocity: list[Fraction] = Field(
+        min_length=5, max_length=5, description="fractions (-1..1) of each axis' maximum speed"
+    )
+    duration_s: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = Field(
+        description="how long to hold the velocity, seconds (at most 1)"
+    )
+
+
+class GotoRequest(_Strict):
+    pose: str | None = Field(None, description="a named pose from config, e.g. 'scan' or 'home'")
+    q_rad: list[Finite] | None = Field(
+        None, min_length=5, max_length=5, description="joint goal, radians"
+    )
+
+    @field_validator("pose")
+    @classmethod
+    def _pose_name(cls, v: str | None) -> str | None:
+        if v is not None and not v.strip():
+            raise ValueError("pose must not be empty")
+        return v
+
+
+class GripperRequest(_Strict):
+    opening_m: Annotated[float, Field(ge=0.0, le=0.1, allow_inf_nan=False)] | None = Field(
+        None, description="gripper opening, metres (0 = closed)"
+    )
+    action: Literal["open", "close"] | None = None
+
+
+class SpeedRequest(_Strict):
+    level: int = Field(ge=0, description="index into the configured speed levels")
+
+
+class PtuRequest(_Strict):
+    pan_rad: Finite = Field(description="pan angle, radians; 0 looks along the forearm, + left")
+    tilt_rad: Finite = Field(description="tilt angle, radians; + up")
+
+
+class Accepted(BaseModel):
+    accepted: bool = True
+    detail: str = ""
+
+
+class JogAccepted(Accepted):
+    mode: str
+    velocity: list[float]
+    duration_s: float
+    expires_at_s: float = Field(description="servo-clock time when the jog ends, seconds")
+
+
+class GotoAccepted(Accepted):
+    q_goal_rad: list[float]
+    label: str
+
+
+class PtuState(BaseModel):
+    pan_rad: float
+    tilt_rad: float
+    pan_min_rad: float
+    pan_max_rad: float
+    tilt_min_rad: float
+    tilt_max_rad: float
+    fault: str | None = None
+    age_s: float = Field(description="age of the last position reading, seconds")
+
+
+class EventOut(BaseModel):
+    id: int
+    t_unix_s: float
+    kind: str
+    role: str
+    message: str
+    data: dict[str, object]
+
+
+class EventsPage(BaseModel):
+    events: list[EventOut]
+    next_after_id: int = Field(description="pass as after_id to get the next page")
+
+
+class ErrorBody(BaseModel):
+    error: str
+    detail: str
+
+
+def finite_list(values: list[float]) -> bool:
+    return all(math.isfinite(v) for v in values)

@@ -1,0 +1,73 @@
+"""The rig's state as one JSON-able object (GET /api/state, /ws/state)."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+from rigconsole.rig import RigService
+
+
+def _floats(values: Any) -> list[float]:
+    return [float(v) for v in values]
+
+
+def _num(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+def build_state(rig: RigService) -> dict[str, Any]:
+    snap = rig.snapshot()
+    q = snap.measured_q_rad
+    pose = rig.kin.tool_pose(q)
+    arm = rig.devices.arm
+    pmin, pmax, tmin, tmax = rig.ptu_limits_rad
+    pan, tilt = rig.ptu_reading.value
+    now = time.monotonic()
+    volts = rig.range_reading.value
+    state: dict[str, Any] = {
+        "robot": {
+            "q_rad": _floats(q),
+            "setpoint_q_rad": _floats(snap.setpoint_q_rad),
+            "qd_rad_s": _floats(snap.setpoint_qd_rad_s),
+            "tcp_m": list(pose.position_m),
+            "tool_pitch_rad": pose.pitch_rad,
+            "tool_roll_rad": pose.roll_rad,
+            "homed": arm.homed,
+            "initialized": arm.initialized,
+            "busy": arm.busy or rig.operation,
+            "gripper_m": arm.read_gripper(),
+            "mode": snap.mode.value,
+            "speed_level": snap.speed_level,
+            "speed_fraction": snap.speed_fraction,
+            "status": snap.status.value,
+            "command_source": snap.command_source,
+        },
+        "ptu": {
+            "pan_rad": float(pan),
+            "tilt_rad": float(tilt),
+            "limits_rad": {"pan_min": pmin, "pan_max": pmax, "tilt_min": tmin, "tilt_max": tmax},
+            "fault": rig.ptu_reading.fault,
+            "age_s": now - rig.ptu_reading.t_s if rig.ptu_reading.t_s else None,
+        },
+        "sensors": {
+            "voltages_v": _floats(volts),
+            "distances_m": [_num(d) for d in rig.distances_m(volts)],
+            "fault": rig.range_reading.fault,
+        },
+        "loop": {
+            "rate_hz": rig.cfg.servo.rate_hz,
+            "tick": snap.tick,
+            "t_s": snap.t_s,
+            **rig.loop.stats.summary(),
+        },
+    }
+    if rig.devices.sim is not None:
+        truth = rig.devices.sim.truth()
+        state["sim"] = {
+            "true_clearance_m": _num(float(truth["true_clearance_m"])),
+            "contacts": int(truth["contacts"]),
+            "time_scale": rig.cfg.sim.time_scale,
+        }
+    return state

@@ -1,0 +1,104 @@
+"""The composition root: ``create_app(settings)`` builds the rig from config in a lifespan,
+starts the servo loop and the device poller, and closes everything on shutdown.
+Nothing is built at import time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI, WebSocket, WebSocketDisconnect
+from fastapi.responses import HTMLResponse
+
+from rigconsole import __version__
+from rigconsole.api.auth import TokenAuth, token_from
+from rigconsole.api.errors import install_error_handlers
+from rigconsole.api.routes import events, ptu, robot, state
+from rigconsole.api.state import build_state
+from rigconsole.clock import Clock, MonotonicClock, ScaledClock
+from rigconsole.config import ConsoleConfig, load_config
+from rigconsole.hardware.registry import build_devices
+from rigconsole.rig import RigService
+from rigconsole.settings import Settings
+from rigconsole.storage.db import Database, EventLog
+
+log = logging.getLogger(__name__)
+STATE_STREAM_HZ = 30.0
+
+
+def effective_config(settings: Settings) -> ConsoleConfig:
+    cfg = load_config(settings.config_file)
+    updates = {}
+    if settings.time_scale is not None:
+        updates["sim"] = cfg.sim.model_copy(update={"time_scale": settings.time_scale})
+    if settings.db_path is not None:
+        updates["storage"] = cfg.storage.model_copy(update={"db_path": settings.db_path})
+    return cfg.model_copy(update=updates) if updates else cfg
+
+
+def make_clock(cfg: ConsoleConfig) -> Clock:
+    scale = cfg.sim.time_scale
+    return MonotonicClock() if scale == 1.0 else ScaledClock(scale)
+
+
+def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> FastAPI:
+    settings, _ = settings.with_generated_tokens()
+    cfg = config or effective_config(settings)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        clock = make_clock(cfg)
+        db = Database(cfg.storage.db_path)
+        devices = build_devices(cfg, clock)
+        rig = RigService(cfg, devices, clock, EventLog(db))
+        await asyncio.to_thread(rig.start)
+        app.state.rig = rig
+        try:
+            yield
+        finally:
+            await asyncio.to_thread(rig.close)
+            db.close()
+
+    app = FastAPI(
+        title="rigconsole",
+        version=__version__,
+        description="Operator console for a remotely operated inspection arm. SI units and "
+        "radians throughout; every command needs the operator token.",
+        lifespan=lifespan,
+    )
+    app.state.auth = TokenAuth(settings.operator_token, settings.supervisor_token)
+    app.state.settings = settings
+    app.state.config = cfg
+    install_error_handlers(app)
+    for module in (state, robot, ptu, events):
+        app.include_router(module.router, prefix="/api")
+
+    @app.get("/", response_class=HTMLResponse, include_in_schema=False)
+    def index() -> str:
+        return _INDEX_HTML
+
+    @app.websocket("/ws/state")
+    async def ws_state(ws: WebSocket) -> None:
+        """State out at 30 Hz to any valid token (operator or supervisor)."""
+        token = token_from(ws.headers.get("authorization"), ws.query_params.get("token"))
+        if app.state.auth.role_for(token) is None:
+            await ws.close(code=4401, reason="a valid token is required")
+            return
+        await ws.accept()
+        try:
+            while True:
+                await ws.send_json(build_state(app.state.rig))
+                await asyncio.sleep(1.0 / STATE_STREAM_HZ)
+        except (WebSocketDisconnect, RuntimeError):
+            return
+
+    return app
+
+
+_INDEX_HTML = (Path(__file__).parent / "index.html").read_text() if (
+    Path(__file__).parent / "index.html"
+).exists() else "<!doctype html><title>rigconsole</title><p>rigconsole: see <a href='/docs'>/docs</a>"

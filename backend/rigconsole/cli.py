@@ -1,0 +1,75 @@
+"""``rigconsole serve`` and ``rigconsole bench NAME``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from rigconsole.config import ConfigError
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+    from pydantic import ValidationError
+
+    from rigconsole.app import create_app
+    from rigconsole.settings import Settings
+
+    overrides: dict[str, object] = {}
+    if args.config:
+        overrides["config_file"] = Path(args.config)
+    if args.host:
+        overrides["host"] = args.host
+    if args.port is not None:
+        overrides["port"] = args.port
+    try:
+        settings = Settings(**overrides)  # type: ignore[arg-type]
+        settings, generated = settings.with_generated_tokens()
+        app = create_app(settings)
+    except (ConfigError, ValidationError, ValueError) as exc:
+        print(f"rigconsole: refused to start: {exc}", file=sys.stderr)
+        return 2
+    base = f"http://{settings.host}:{settings.port}"
+    note = "generated for this run" if generated else "from the environment"
+    print(f"rigconsole {base}  (tokens {note})", flush=True)
+    print(f"  operator:   {base}/?token={settings.operator_token}", flush=True)
+    print(f"  supervisor: {base}/?token={settings.supervisor_token}", flush=True)
+    print(f"  API docs:   {base}/docs", flush=True)
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from rigconsole.bench.registry import BENCHES
+
+    if args.name not in BENCHES:
+        print(f"unknown bench {args.name!r}; known: {', '.join(sorted(BENCHES))}", file=sys.stderr)
+        return 2
+    for line in BENCHES[args.name](quick=args.quick):
+        print(json.dumps(line), flush=True)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    parser = argparse.ArgumentParser(prog="rigconsole")
+    sub = parser.add_subparsers(dest="command", required=True)
+    serve = sub.add_parser("serve", help="start the console (simulated rig by default)")
+    serve.add_argument("--config", help="a TOML file layered over config/ defaults")
+    serve.add_argument("--host", help="bind address (default 127.0.0.1)")
+    serve.add_argument("--port", type=int, help="web port (default 8000)")
+    bench = sub.add_parser("bench", help="run a benchmark; prints JSON lines")
+    bench.add_argument("name")
+    bench.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
+    args = parser.parse_args(argv)
+    if args.command == "serve":
+        return _serve(args)
+    return _bench(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

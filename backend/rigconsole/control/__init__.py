@@ -1,0 +1,1 @@
+"""The servo loop: command -> limits -> collision guard -> setpoint, at a fixed rate."""

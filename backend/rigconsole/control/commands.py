@@ -1,0 +1,77 @@
+"""Commands the servo loop accepts. Velocities are fractions (-1..1) of each axis' max speed."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+from rigconsole.hardware.protocols import F64
+
+
+class Mode(StrEnum):
+    JOINT = "joint"
+    XYZ = "xyz"
+
+
+class ServoStatus(StrEnum):
+    """Why the servo loop is doing what it does (reported in state)."""
+
+    IDLE = "idle"  # no command; holding
+    MOVING = "moving"  # following a velocity command
+    GOTO = "goto"  # moving to a joint goal
+    STOPPING = "stopping"  # decelerating after a stop request
+    STALE = "stale"  # the last command timed out (watchdog): decelerating / holding
+    AT_LIMIT = "at_limit"  # a joint limit holds the motion back
+    IK_LIMIT = "ik_limit"  # xyz mode: near a singularity or out of reach; motion scaled down
+    NOT_READY = "not_ready"  # the arm is not initialized/homed
+    FAULT = "fault"  # the arm device failed
+
+
+@dataclass(frozen=True)
+class VelocityCommand:
+    """Hold ``velocity`` (fractions of max speed per axis) until ``expires_at_s``.
+
+    joint mode: base, shoulder, elbow, pitch, roll. xyz mode: x, y, z in the base frame, then
+    pitch, roll of the tool.
+    """
+
+    mode: Mode
+    velocity: tuple[float, float, float, float, float]
+    issued_at_s: float
+    expires_at_s: float
+    source: str = "api"
+    seq: int = 0
+
+    def __post_init__(self) -> None:
+        if len(self.velocity) != 5:
+            raise ValueError("velocity needs 5 components")
+        for v in self.velocity:
+            if not math.isfinite(v) or abs(v) > 1.0:
+                raise ValueError("velocity components must be finite and within -1..1")
+
+
+@dataclass(frozen=True)
+class GotoCommand:
+    """Move to a joint goal (a straight joint-space move under the limits)."""
+
+    q_goal_rad: F64
+    issued_at_s: float
+    source: str = "api"
+    label: str = ""
+    path: tuple[F64, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        if np.asarray(self.q_goal_rad).shape != (5,):
+            raise ValueError("q_goal_rad needs 5 values")
+
+
+@dataclass(frozen=True)
+class StopCommand:
+    issued_at_s: float
+    source: str = "api"
+
+
+Command = VelocityCommand | GotoCommand | StopCommand

@@ -1,0 +1,1 @@
+"""SQLite persistence: the event log (and, later, scans)."""

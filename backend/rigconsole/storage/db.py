@@ -1,0 +1,96 @@
+"""The SQLite event log (WAL mode). Thread-safe: one connection guarded by a lock.
+
+Every event has wall time, kind, the role that caused it (or "system"), a message and JSON data.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS events (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    t_unix_s REAL NOT NULL,
+    kind TEXT NOT NULL,
+    role TEXT NOT NULL,
+    message TEXT NOT NULL,
+    data TEXT NOT NULL DEFAULT '{}'
+);
+CREATE INDEX IF NOT EXISTS events_kind ON events(kind);
+"""
+
+
+@dataclass(frozen=True)
+class Event:
+    id: int
+    t_unix_s: float
+    kind: str
+    role: str
+    message: str
+    data: dict[str, Any]
+
+
+class Database:
+    def __init__(self, path: str | Path) -> None:
+        self.path = str(path)
+        if self.path != ":memory:":
+            Path(self.path).parent.mkdir(parents=True, exist_ok=True)
+        self._conn = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+        self._lock = threading.Lock()
+        with self._lock:
+            self._conn.execute("PRAGMA journal_mode=WAL")
+            self._conn.execute("PRAGMA synchronous=NORMAL")
+            self._conn.executescript(SCHEMA)
+
+    def execute(self, sql: str, params: tuple[Any, ...] = ()) -> sqlite3.Cursor:
+        with self._lock:
+            return self._conn.execute(sql, params)
+
+    def query(self, sql: str, params: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+        with self._lock:
+            return self._conn.execute(sql, params).fetchall()
+
+    def journal_mode(self) -> str:
+        return str(self.query("PRAGMA journal_mode")[0][0])
+
+    def close(self) -> None:
+        with self._lock:
+            self._conn.close()
+
+
+class EventLog:
+    def __init__(self, db: Database) -> None:
+        self.db = db
+
+    def record(
+        self, kind: str, message: str, *, role: str = "system", data: dict[str, Any] | None = None
+    ) -> int:
+        cur = self.db.execute(
+            "INSERT INTO events (t_unix_s, kind, role, message, data) VALUES (?, ?, ?, ?, ?)",
+            (time.time(), kind, role, message, json.dumps(data or {}, default=str)),
+        )
+        return int(cur.lastrowid or 0)
+
+    def page(
+        self, *, after_id: int = 0, limit: int = 100, kind: str | None = None
+    ) -> list[Event]:
+        sql = "SELECT id, t_unix_s, kind, role, message, data FROM events WHERE id > ?"
+        params: list[Any] = [after_id]
+        if kind:
+            sql += " AND kind = ?"
+            params.append(kind)
+        sql += " ORDER BY id LIMIT ?"
+        params.append(limit)
+        rows = self.db.query(sql, tuple(params))
+        return [Event(r[0], r[1], r[2], r[3], r[4], json.loads(r[5])) for r in rows]
+
+    def count(self, kind: str | None = None) -> int:
+        if kind:
+            return int(self.db.query("SELECT COUNT(*) FROM events WHERE kind = ?", (kind,))[0][0])
+        return int(self.db.query("SELECT COUNT(*) FROM events")[0][0])
