@@ -17,7 +17,8 @@ from fastapi.responses import HTMLResponse
 from rigconsole import __version__
 from rigconsole.api.auth import TokenAuth, token_from
 from rigconsole.api.errors import install_error_handlers
-from rigconsole.api.routes import events, ptu, robot, state
+from rigconsole.api.routes import events as events_routes
+from rigconsole.api.routes import guard, ptu, robot, state
 from rigconsole.api.state import build_state
 from rigconsole.clock import Clock, MonotonicClock, ScaledClock
 from rigconsole.config import ConsoleConfig, load_config
@@ -40,7 +41,9 @@ def effective_config(settings: Settings) -> ConsoleConfig:
     return cfg.model_copy(update=updates) if updates else cfg
 
 
-def make_clock(cfg: ConsoleConfig) -> Clock:
+def make_sim_clock(cfg: ConsoleConfig) -> Clock:
+    """The simulated devices' clock (homing, PTU motion, sensor timing), possibly faster than
+    real time. The servo loop always runs in real time: people and gamepads do."""
     scale = cfg.sim.time_scale
     return MonotonicClock() if scale == 1.0 else ScaledClock(scale)
 
@@ -51,16 +54,17 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        clock = make_clock(cfg)
         db = Database(cfg.storage.db_path)
-        devices = build_devices(cfg, clock)
-        rig = RigService(cfg, devices, clock, EventLog(db))
+        events = EventLog(db)
+        devices = build_devices(cfg, make_sim_clock(cfg))
+        rig = RigService(cfg, devices, MonotonicClock(), events)
         await asyncio.to_thread(rig.start)
         app.state.rig = rig
         try:
             yield
         finally:
             await asyncio.to_thread(rig.close)
+            events.close()
             db.close()
 
     app = FastAPI(
@@ -74,7 +78,7 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
     app.state.settings = settings
     app.state.config = cfg
     install_error_handlers(app)
-    for module in (state, robot, ptu, events):
+    for module in (state, robot, ptu, guard, events_routes):
         app.include_router(module.router, prefix="/api")
 
     @app.get("/", response_class=HTMLResponse, include_in_schema=False)
@@ -99,6 +103,5 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
     return app
 
 
-_INDEX_HTML = (Path(__file__).parent / "index.html").read_text() if (
-    Path(__file__).parent / "index.html"
-).exists() else "<!doctype html><title>rigconsole</title><p>rigconsole: see <a href='/docs'>/docs</a>"
+FRONTEND_DIR = Path(__file__).resolve().parents[2] / "frontend"
+_INDEX_HTML = (FRONTEND_DIR / "index.html").read_text(encoding="utf-8")

@@ -16,7 +16,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
-DEFAULT_FILES = ("arm.toml", "rig.toml", "servo.toml", "sim.toml")
+DEFAULT_FILES = ("arm.toml", "rig.toml", "servo.toml", "guard.toml", "sim.toml")
 
 Vec3 = tuple[float, float, float]
 NJOINTS = 5
@@ -214,6 +214,48 @@ class ServoConfig(_Frozen):
         return self
 
 
+class GuardConfig(_Frozen):
+    """The collision guard. See control/guard.py for how the numbers combine."""
+
+    # never closer than this to a map point or the floor, at rest (metres)
+    base_margin_m: Annotated[float, Field(ge=0.005, le=0.3)] = 0.03
+    # beyond the margin, speed is scaled down smoothly across this band (metres)
+    slow_down_m: Annotated[float, Field(gt=0, le=0.3)] = 0.06
+    # time from a setpoint to the arm actually following it (controller + bus latency)
+    latency_s: Annotated[float, Field(ge=0, le=0.5)] = 0.02
+    # swept checks: the largest distance any capsule point may move between two checks
+    sweep_resolution_m: Annotated[float, Field(gt=0.0005, le=0.02)] = 0.004
+    # a step counts as "moving away" only if it gains at least this much clearance
+    away_tolerance_m: Annotated[float, Field(ge=0, le=0.01)] = 0.00001
+    # after a stop, approaching again needs this much more clearance (no stop/go chatter)
+    restart_hysteresis_m: Annotated[float, Field(ge=0, le=0.02)] = 0.003
+    # the slowest the slow-down band scales to (then the hard check decides)
+    min_slow_scale: Annotated[float, Field(gt=0, le=1)] = 0.2
+    # self-collision (gripper against base, PTU head, upper arm) keeps this instead of the base
+    # margin, with no slow-down band: the parts are close by design
+    self_margin_m: Annotated[float, Field(ge=0.002, le=0.1)] = 0.01
+    # the floor plane the arm stands on, in the base frame (always an obstacle)
+    floor_z_m: float | None = 0.0
+    # with no scanned map, motion is capped at this fraction of full speed
+    no_map_speed_fraction: Annotated[float, Field(gt=0, le=1)] = 0.25
+    # override: capped speed fraction, clearance it still keeps, and its timeout
+    override_speed_fraction: Annotated[float, Field(gt=0, le=0.5)] = 0.1
+    override_min_clearance_m: Annotated[float, Field(ge=0, le=0.1)] = 0.0
+    override_timeout_s: Annotated[float, Field(gt=0, le=600)] = 30.0
+    # exact clearance is computed out to this distance; beyond it "at least the horizon"
+    horizon_m: Annotated[float, Field(gt=0, le=1.0)] = 0.15
+    # disabling the guard is allowed only in simulation (refused otherwise)
+    enabled: bool = True
+
+    @model_validator(mode="after")
+    def _horizon_covers_slowdown(self) -> GuardConfig:
+        if self.horizon_m < self.base_margin_m + self.slow_down_m:
+            raise ValueError("horizon_m must be at least base_margin_m + slow_down_m")
+        if self.override_min_clearance_m > self.base_margin_m:
+            raise ValueError("override_min_clearance_m must not exceed base_margin_m")
+        return self
+
+
 class Primitive(_Frozen):
     """An analytic primitive of the simulated world."""
 
@@ -253,8 +295,16 @@ class ConsoleConfig(_Frozen):
     arm: ArmConfig
     rig: RigConfig
     servo: ServoConfig = ServoConfig()
+    guard: GuardConfig = GuardConfig()
     sim: SimConfig
     storage: StorageConfig = StorageConfig()
+
+    @model_validator(mode="after")
+    def _guard_off_only_in_simulation(self) -> ConsoleConfig:
+        real = self.rig.ptu.driver != "sim" or self.rig.range.driver != "sim"
+        if real and not self.guard.enabled:
+            raise ValueError("guard.enabled = false is allowed only on the simulated rig")
+        return self
 
 
 class ConfigError(ValueError):

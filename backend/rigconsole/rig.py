@@ -14,8 +14,10 @@ from typing import Any
 import numpy as np
 
 from rigconsole.clock import Clock
+from rigconsole.collision import CapsuleModel, WorldHolder, WorldSettings
 from rigconsole.config import ConsoleConfig
 from rigconsole.control.commands import Mode, ServoStatus
+from rigconsole.control.guard import CollisionGuard
 from rigconsole.control.loop import LoopSnapshot, ServoLoop
 from rigconsole.errors import BadRequest, Conflict
 from rigconsole.hardware.errors import DeviceError
@@ -46,7 +48,12 @@ class RigService:
         self.clock = clock
         self.events = events
         self.kin = ArmKinematics(cfg.arm)
-        self.loop = ServoLoop(cfg.arm, cfg.servo, devices.arm, self.kin, clock)
+        self.capsules = CapsuleModel(cfg.arm, self.kin)
+        g = cfg.guard
+        self.world = WorldHolder(WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m))
+        self.guard = CollisionGuard(g, self.capsules, self.world, clock)
+        self.guard.add_listener(lambda kind, msg, data: events.post(kind, msg, data=data))
+        self.loop = ServoLoop(cfg.arm, cfg.servo, devices.arm, self.kin, clock, guard=self.guard)
         self.loop.status_listeners.append(self._on_status)
         if devices.sim is not None:
             sim = devices.sim
@@ -64,6 +71,8 @@ class RigService:
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:
+        compile_s = self.world.warmup()  # numba kernels compiled before the first tick
+        log.info("collision kernels ready in %.2f s", compile_s)
         self._connect_ptu()
         self._connect_ranges()
         self.loop.start()
@@ -143,12 +152,13 @@ class RigService:
             self._device_fault(self.range_reading, "range", str(exc))
 
     def _on_status(self, old: ServoStatus, new: ServoStatus, source: str | None) -> None:
+        # runs on the control thread: queue the events, never wait for the disk
         if new is ServoStatus.STALE:
-            self.events.record(
+            self.events.post(
                 "watchdog_stop", "command timed out; decelerating", data={"source": source}
             )
         elif new is ServoStatus.FAULT:
-            self.events.record("device_fault", "arm fault; stopped", data={"device": "arm"})
+            self.events.post("device_fault", "arm fault; stopped", data={"device": "arm"})
 
     # ---- long operations -----------------------------------------------------------------
     @property
@@ -218,6 +228,11 @@ class RigService:
         self.loop.command_goto(q_goal_rad, source="api", label=label)
         self.events.record("goto", f"goto {label or 'joint goal'}", role=role,
                            data={"q_goal_rad": [float(v) for v in q_goal_rad]})
+
+    def set_override(self, active: bool, role: str) -> None:
+        if active:
+            self._require_ready()
+        self.guard.set_override(active, by=role)
 
     def stop(self, role: str) -> None:
         self.loop.command_stop(source="api")

@@ -59,6 +59,10 @@ class PtuRequest(_Strict):
     tilt_rad: Finite = Field(description="tilt angle, radians; + up")
 
 
+class OverrideRequest(_Strict):
+    active: bool = Field(description="true engages the collision override, false releases it")
+
+
 class Accepted(BaseModel):
     accepted: bool = True
     detail: str = ""

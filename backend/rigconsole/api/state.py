@@ -17,6 +17,19 @@ def _num(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
+def guard_state(rig: RigService) -> dict[str, Any]:
+    report = rig.guard.report()
+    if report is None:
+        return {"status": "starting", "clearance_m": None, "margin_m": rig.cfg.guard.base_margin_m,
+                "override": False, "no_map": rig.world.current().n_points == 0}  # fmt: skip
+    out = dict(report.__dict__)
+    out["status"] = report.status.value
+    out["clearance_m"] = None if report.clearance_m is None else _num(report.clearance_m)
+    out["closest_point_m"] = list(report.closest_point_m) if report.closest_point_m else None
+    out["base_margin_m"] = rig.cfg.guard.base_margin_m
+    return out
+
+
 def build_state(rig: RigService) -> dict[str, Any]:
     snap = rig.snapshot()
     q = snap.measured_q_rad
@@ -56,6 +69,7 @@ def build_state(rig: RigService) -> dict[str, Any]:
             "distances_m": [_num(d) for d in rig.distances_m(volts)],
             "fault": rig.range_reading.fault,
         },
+        "guard": guard_state(rig),
         "loop": {
             "rate_hz": rig.cfg.servo.rate_hz,
             "tick": snap.tick,

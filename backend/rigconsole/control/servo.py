@@ -75,8 +75,9 @@ class StepResult:
     command_done: bool  # a goto reached its goal, or a stop came to rest
 
 
-# guard(q_now, q_next, qd_next, dt_s) -> the (possibly reduced) next setpoint state and status.
-Guard = Callable[[ServoState, ServoState, float], ServoState]
+# guard(state, proposal, qd_desired, params) -> the next setpoint state, possibly slowed or
+# braking (see control/guard.py). It may re-propose from a scaled qd_desired with `propose`.
+Guard = Callable[[ServoState, ServoState, F64, "ServoParams"], ServoState]
 
 
 def desired_velocity(
@@ -164,6 +165,17 @@ def limit_velocity(qd_desired: F64, state: ServoState, p: ServoParams) -> tuple[
     return qd + dv, at_limit
 
 
+def propose(state: ServoState, qd_desired: F64, p: ServoParams) -> tuple[ServoState, bool]:
+    """The next setpoint towards ``qd_desired`` under the joint and acceleration limits.
+
+    Returns (next state with status MOVING, whether a joint limit held the motion back).
+    """
+    qd_next, at_limit = limit_velocity(qd_desired, state, p)
+    q_next = np.clip(state.q_rad + qd_next * p.dt_s, p.q_min_rad, p.q_max_rad)
+    qd_next = (q_next - state.q_rad) / p.dt_s
+    return ServoState(q_next, qd_next, ServoStatus.MOVING), at_limit
+
+
 def servo_step(
     state: ServoState,
     command: Command | None,
@@ -175,9 +187,8 @@ def servo_step(
 ) -> StepResult:
     """One control tick. Pure: the same inputs give the same output."""
     qd_des, status = desired_velocity(command, state.q_rad, now_s, speed_fraction, p, kin)
-    qd_next, at_limit = limit_velocity(qd_des, state, p)
-    q_next = np.clip(state.q_rad + qd_next * p.dt_s, p.q_min_rad, p.q_max_rad)
-    qd_next = (q_next - state.q_rad) / p.dt_s
+    prop, at_limit = propose(state, qd_des, p)
+    q_next, qd_next = prop.q_rad, prop.qd_rad_s
     if at_limit and status in (ServoStatus.MOVING, ServoStatus.IK_LIMIT):
         status = ServoStatus.AT_LIMIT
     done = False
@@ -190,5 +201,8 @@ def servo_step(
         status, done = ServoStatus.IDLE, True
     nxt = ServoState(q_next, qd_next, status)
     if guard is not None:
-        nxt = guard(state, nxt, p.dt_s)
+        guarded = guard(state, nxt, qd_des, p)
+        if guarded is not nxt:
+            done = done and bool(np.array_equal(guarded.q_rad, q_next))
+        nxt = guarded
     return StepResult(nxt, qd_des, done)

@@ -120,6 +120,13 @@ class SimArm:
     def close(self) -> None:
         self.stop()
 
+    def place(self, q_rad: F64) -> None:
+        """Simulation only: put the arm at rest at ``q_rad`` (test and benchmark set-up)."""
+        q = np.clip(np.asarray(q_rad, dtype=np.float64), self._q_min, self._q_max)
+        with self._lock:
+            self._advance()
+            self._q, self._target, self._qd = q.copy(), q.copy(), np.zeros(5)
+
     # ---- integration ---------------------------------------------------------------------
     def _advance(self) -> None:
         now = self._clock.now()

@@ -6,6 +6,7 @@ Every event has wall time, kind, the role that caused it (or "system"), a messag
 from __future__ import annotations
 
 import json
+import queue
 import sqlite3
 import threading
 import time
@@ -65,21 +66,62 @@ class Database:
 
 
 class EventLog:
+    """``record`` writes at once; ``post`` queues for a writer thread, so the control loop never
+    waits for the disk. Readers flush the queue first, so nothing posted is missed."""
+
     def __init__(self, db: Database) -> None:
         self.db = db
+        self._queue: queue.Queue[tuple[float, str, str, str, dict[str, Any]] | None] = (
+            queue.Queue(maxsize=10_000)
+        )
+        self.dropped = 0  # events lost because the queue was full (never expected)
+        self._writer = threading.Thread(target=self._write_loop, name="event-writer", daemon=True)
+        self._writer.start()
+
+    def post(
+        self, kind: str, message: str, *, role: str = "system", data: dict[str, Any] | None = None
+    ) -> None:
+        try:
+            self._queue.put_nowait((time.time(), kind, role, message, data or {}))
+        except queue.Full:  # never block the caller
+            self.dropped += 1
+
+    def _write_loop(self) -> None:
+        while True:
+            item = self._queue.get()
+            try:
+                if item is None:
+                    return
+                t, kind, role, message, data = item
+                self._insert(t, kind, role, message, data)
+            finally:
+                self._queue.task_done()
+
+    def flush(self) -> None:
+        self._queue.join()
+
+    def close(self) -> None:
+        self.flush()
+        self._queue.put(None)
+        self._writer.join(timeout=2.0)
+
+    def _insert(self, t: float, kind: str, role: str, message: str, data: dict[str, Any]) -> int:
+        cur = self.db.execute(
+            "INSERT INTO events (t_unix_s, kind, role, message, data) VALUES (?, ?, ?, ?, ?)",
+            (t, kind, role, message, json.dumps(data, default=str)),
+        )
+        return int(cur.lastrowid or 0)
 
     def record(
         self, kind: str, message: str, *, role: str = "system", data: dict[str, Any] | None = None
     ) -> int:
-        cur = self.db.execute(
-            "INSERT INTO events (t_unix_s, kind, role, message, data) VALUES (?, ?, ?, ?, ?)",
-            (time.time(), kind, role, message, json.dumps(data or {}, default=str)),
-        )
-        return int(cur.lastrowid or 0)
+        self.flush()
+        return self._insert(time.time(), kind, role, message, data or {})
 
     def page(
         self, *, after_id: int = 0, limit: int = 100, kind: str | None = None
     ) -> list[Event]:
+        self.flush()
         sql = "SELECT id, t_unix_s, kind, role, message, data FROM events WHERE id > ?"
         params: list[Any] = [after_id]
         if kind:
@@ -91,6 +133,7 @@ class EventLog:
         return [Event(r[0], r[1], r[2], r[3], r[4], json.loads(r[5])) for r in rows]
 
     def count(self, kind: str | None = None) -> int:
+        self.flush()
         if kind:
             return int(self.db.query("SELECT COUNT(*) FROM events WHERE kind = ?", (kind,))[0][0])
         return int(self.db.query("SELECT COUNT(*) FROM events")[0][0])

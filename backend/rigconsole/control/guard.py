@@ -1,0 +1,382 @@
+"""The collision guard: every control tick, before a setpoint is sent, it checks the *next*
+setpoint and the path the arm would take to brake from it.
+
+Why this shape. The old system checked the current pose and could be defeated by nudging: each
+nudge moved a little before the stop. MoveIt Servo checks the current state at 10 Hz against
+fixed thresholds. Here a step is accepted only if, from the next setpoint, braking at the
+configured deceleration keeps every capsule outside the required clearance all the way to rest:
+
+    required_m = base_margin_m + v_link * latency_s + sweep_resolution_m / 2
+
+``v_link`` is the fastest capsule point's speed in this step; the latency term covers the time
+the real arm trails its setpoint; the half resolution covers motion between two sampled checks
+(no capsule point moves more than ``sweep_resolution_m`` between samples, so the clearance
+between two samples is at least the smaller sample minus half of it). The servo's limiter brakes
+every joint with one common scale, so the braking path is the straight joint-space segment from
+q_next to q_stop = q_next + qd_next * T / 2 (T = max_j |qd_j| / a_j), and that segment is
+exactly what is checked. Since every accepted state carries a verified braking path, braking is
+always possible and always safe: the invariant is that the arm can stop outside the base margin.
+
+The decision, with c_path the smallest clearance along step + braking path:
+
+- c_path >= required + slow_down: clear, full speed;
+- required <= c_path < required + slow_down: slowing; the desired velocity is scaled by
+  s = (c_path - required) / slow_down, a linear ramp from full speed at the band's outer edge
+  down to ``min_slow_scale`` near the required clearance (speed proportional to the remaining
+  distance: an exponential approach with time constant slow_down / v), re-proposed under the
+  acceleration limit and re-checked; the hard check below still decides at the edge;
+- otherwise, if the whole path stays farther than the current clearance (by
+  ``away_tolerance_m``), the step moves away and is allowed (so the operator can steer out);
+- otherwise: brake at full deceleration ("stopped").
+
+The direction matters by construction: moving tangentially keeps c_path near the current
+clearance and is not stopped; moving in stops early in proportion to the speed. Self-collision
+(the gripper against the base, the PTU head, the upper arm) enters c_path the same way.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+from rigconsole.clock import Clock
+from rigconsole.collision import CapsuleModel, CollisionWorld, WorldHolder
+from rigconsole.config import GuardConfig
+from rigconsole.control.servo import ServoParams, ServoState, propose
+from rigconsole.hardware.protocols import F64
+
+_MAX_SAMPLES = 64
+
+
+class GuardStatus(StrEnum):
+    CLEAR = "clear"
+    SLOWING = "slowing"
+    STOPPED = "stopped"  # braking or held: the next step would come too close
+    MOVING_AWAY = "moving_away"
+    OVERRIDE = "override"
+    DISABLED = "disabled"
+
+
+@dataclass(frozen=True)
+class PathCheck:
+    """The smallest clearance along a step and its braking path, and where it is."""
+
+    clearance_m: float  # effective minimum over samples: world, and self shifted (see below)
+    world_m: float  # the smallest world clearance along the path
+    at_next_m: float  # the effective clearance at q_next itself
+    true_at_next_m: float  # the plain clearance at q_next (world or self, whichever is less)
+    capsule: str | None
+    point_m: tuple[float, float, float] | None
+    obstacle: str  # "point", "floor", "self", "none"
+    other_capsule: str | None  # for self-collision
+    v_link_m_s: float
+    stopping_distance_m: float
+    samples: int
+
+
+@dataclass(frozen=True)
+class GuardReport:
+    status: GuardStatus
+    clearance_m: float | None  # at the accepted setpoint; None if beyond the horizon
+    margin_m: float  # the clearance required at this speed
+    stopping_distance_m: float
+    slow_down_m: float
+    speed_scale: float
+    closest_capsule: str | None
+    closest_point_m: tuple[float, float, float] | None
+    obstacle: str
+    other_capsule: str | None
+    override: bool
+    override_expires_in_s: float | None
+    override_by: str | None
+    no_map: bool
+    map_points: int
+    map_id: str
+    map_age_s: float | None
+    stops: int
+    reason: str
+
+
+@dataclass
+class _Override:
+    active: bool = False
+    expires_at_s: float = 0.0
+    by: str | None = None
+
+
+GuardEvent = Callable[[str, str, dict[str, object]], None]
+
+
+@dataclass
+class _Memory:
+    status: GuardStatus = GuardStatus.CLEAR
+    clearance_m: float = math.inf
+    report: GuardReport | None = None
+    stops: int = 0
+    listeners: list[GuardEvent] = field(default_factory=list)
+
+
+class CollisionGuard:
+    """Callable as the servo step's ``guard``. Runs on the control thread."""
+
+    def __init__(
+        self,
+        cfg: GuardConfig,
+        capsules: CapsuleModel,
+        world: WorldHolder,
+        clock: Clock,
+        wall_clock: Callable[[], float] | None = None,
+    ) -> None:
+        import time
+
+        self.cfg = cfg
+        self.capsules = capsules
+        self.world = world
+        self.clock = clock
+        self._wall = wall_clock or time.time
+        self._override = _Override()
+        self._lock = threading.Lock()
+        self._mem = _Memory()
+        self._mask = capsules.world_mask
+        self._radius = capsules.radius_m
+
+    # ---- override -------------------------------------------------------------------------
+    def set_override(self, active: bool, by: str) -> None:
+        with self._lock:
+            if active:
+                self._override = _Override(True, self.clock.now() + self.cfg.override_timeout_s, by)
+            else:
+                was = self._override.active
+                self._override = _Override()
+                if not was:
+                    return
+        kind = "override_on" if active else "override_off"
+        text = "collision override engaged" if active else "collision override released"
+        self._emit(kind, text, {"by": by})
+
+    def _override_active(self) -> bool:
+        with self._lock:
+            ov = self._override
+            if ov.active and self.clock.now() > ov.expires_at_s:
+                self._override = _Override()
+                expired_by = ov.by
+            else:
+                return ov.active
+        self._emit("override_expired", "collision override timed out", {"by": expired_by})
+        return False
+
+    # ---- events ---------------------------------------------------------------------------
+    def add_listener(self, listener: GuardEvent) -> None:
+        self._mem.listeners.append(listener)
+
+    def _emit(self, kind: str, message: str, data: dict[str, object]) -> None:
+        for listener in self._mem.listeners:
+            listener(kind, message, data)
+
+    def report(self) -> GuardReport | None:
+        return self._mem.report
+
+    # ---- the check ------------------------------------------------------------------------
+    def check_path(self, q_now: F64, nxt: ServoState, p: ServoParams) -> PathCheck:
+        """Sample the step q_now -> q_next and the braking path q_next -> q_stop."""
+        qd = nxt.qd_rad_s
+        t_stop = float(np.max(np.abs(qd) / p.a_max_rad_s2))
+        q_stop = nxt.q_rad + qd * t_stop / 2
+        ends = np.stack([q_now, nxt.q_rad, q_stop])
+        p0, p1 = self.capsules.segments(ends)
+        step_m = _max_travel(p0[0], p1[0], p0[1], p1[1])
+        stop_m = _max_travel(p0[1], p1[1], p0[2], p1[2])
+        res = self.cfg.sweep_resolution_m
+        n_step = max(1, math.ceil(step_m / res))
+        n_stop = math.ceil(stop_m / res)
+        if n_step + n_stop > _MAX_SAMPLES:  # keep the cost bounded: coarser, so add the slack
+            scale = _MAX_SAMPLES / (n_step + n_stop)
+            n_step, n_stop = max(1, int(n_step * scale)), int(n_stop * scale)
+        t1 = np.arange(1, n_step + 1)[:, None] / n_step
+        qs = [q_now + (nxt.q_rad - q_now) * t1]
+        if n_stop:
+            t2 = np.arange(1, n_stop + 1)[:, None] / n_stop
+            qs.append(nxt.q_rad + (q_stop - nxt.q_rad) * t2)
+        samples = np.concatenate(qs)
+        sp0, sp1 = self.capsules.segments(samples)
+        world = self.world.current()
+        best = _Best()
+        at_next = math.inf
+        shift = self.cfg.base_margin_m - self.cfg.self_margin_m
+        for i in range(len(samples)):
+            res_i = world.clearance(sp0[i], sp1[i], self._radius, self._mask)
+            if res_i.clearance_m < best.c:
+                pt = None if res_i.point_m is None else _tuple3(res_i.point_m)
+                idx = res_i.capsule_index
+                best = _Best(res_i.clearance_m, self.capsules.names[idx] if idx >= 0 else None,
+                             pt, res_i.obstacle, None)  # fmt: skip
+            if i == n_step - 1:
+                at_next = res_i.clearance_m
+        world_min, world_next = best.c, at_next
+        # self-collision keeps self_margin_m instead of base_margin_m: shift it onto one scale
+        self_c, pair = self.capsules.self_clearance(sp0, sp1)
+        k = int(np.argmin(self_c))
+        if self_c[k] + shift < best.c:
+            a, b = self.capsules.self_pairs[int(pair[k])]
+            best = _Best(float(self_c[k]) + shift, self.capsules.names[a], None, "self",
+                         self.capsules.names[b])  # fmt: skip
+        self_next = float(self_c[n_step - 1])
+        at_next = min(world_next, self_next + shift)
+        v_link = step_m / p.dt_s
+        return PathCheck(best.c, world_min, at_next, min(world_next, self_next), best.capsule,
+                         best.point, best.obstacle, best.other, v_link, stop_m,
+                         len(samples))  # fmt: skip
+
+    def required_m(self, v_link_m_s: float, override: bool) -> float:
+        base = self.cfg.override_min_clearance_m if override else self.cfg.base_margin_m
+        return base + v_link_m_s * self.cfg.latency_s + self.cfg.sweep_resolution_m / 2
+
+    def __call__(
+        self, state: ServoState, proposal: ServoState, qd_desired: F64, p: ServoParams
+    ) -> ServoState:
+        if not self.cfg.enabled:
+            self._remember(GuardStatus.DISABLED, None, 0.0, 1.0, "guard disabled (simulation)")
+            return proposal
+        world = self.world.current()
+        override = self._override_active()
+        cap = 1.0
+        if world.n_points == 0:
+            cap = self.cfg.no_map_speed_fraction
+        if override:
+            cap = min(cap, self.cfg.override_speed_fraction)
+        if cap < 1.0:
+            proposal = self._capped(state, proposal, qd_desired, cap, p)
+        check = self.check_path(state.q_rad, proposal, p)
+        req = self.required_m(check.v_link_m_s, override)
+        if self._mem.status is GuardStatus.STOPPED:
+            req += self.cfg.restart_hysteresis_m
+        moving = bool(np.any(proposal.q_rad != state.q_rad))
+        c_now = self._mem.clearance_m
+        ok_status = GuardStatus.OVERRIDE if override else GuardStatus.CLEAR
+        if not moving:
+            status = ok_status if check.clearance_m >= req else GuardStatus.STOPPED
+            if self._mem.status is GuardStatus.STOPPED and check.clearance_m < req + 1e-9:
+                status = GuardStatus.STOPPED
+            return self._accept(proposal, check, req, status, 1.0, "holding")
+        if check.clearance_m >= req and check.world_m >= req + self.cfg.slow_down_m:
+            return self._accept(proposal, check, req, ok_status, 1.0, "")
+        if check.clearance_m >= req:
+            x = min(1.0, (check.world_m - req) / self.cfg.slow_down_m)
+            s = max(self.cfg.min_slow_scale, x)
+            slowed, _ = propose(state, qd_desired * cap * s, p)
+            slowed = ServoState(slowed.q_rad, slowed.qd_rad_s, proposal.status)
+            check_s = self.check_path(state.q_rad, slowed, p)
+            req_s = self.required_m(check_s.v_link_m_s, override)
+            if check_s.clearance_m >= req_s:
+                status = GuardStatus.OVERRIDE if override else GuardStatus.SLOWING
+                return self._accept(slowed, check_s, req_s, status, s, "near an obstacle")
+        if check.clearance_m > c_now + self.cfg.away_tolerance_m:
+            return self._accept(proposal, check, req, GuardStatus.MOVING_AWAY, 1.0, "moving away")
+        return self._brake(state, check, req, p)
+
+    # ---- outcomes -------------------------------------------------------------------------
+    def _capped(
+        self, state: ServoState, proposal: ServoState, qd_desired: F64, cap: float, p: ServoParams
+    ) -> ServoState:
+        ratio = float(np.max(np.abs(qd_desired) / p.v_max_rad_s))
+        if ratio <= cap:
+            return proposal
+        capped, _ = propose(state, qd_desired * (cap / ratio), p)
+        return ServoState(capped.q_rad, capped.qd_rad_s, proposal.status)
+
+    def _brake(self, state: ServoState, check: PathCheck, req: float, p: ServoParams) -> ServoState:
+        braked, _ = propose(state, np.zeros_like(state.qd_rad_s), p)
+        # the braking step follows the path verified on the previous tick; report where it is
+        after = self.check_path(state.q_rad, braked, p)
+        reason = _reason(check, req)
+        if self._mem.status is not GuardStatus.STOPPED:
+            self._mem.stops += 1
+            self._emit("guard_stop", reason, {
+                "clearance_m": check.clearance_m, "required_m": req, "capsule": check.capsule,
+                "obstacle": check.obstacle, "point_m": check.point_m,
+                "other_capsule": check.other_capsule,
+            })  # fmt: skip
+        result = ServoState(braked.q_rad, braked.qd_rad_s, state.status)
+        self._accept(result, after, req, GuardStatus.STOPPED, 0.0, reason)
+        return result
+
+    def _accept(
+        self,
+        nxt: ServoState,
+        check: PathCheck,
+        req: float,
+        status: GuardStatus,
+        scale: float,
+        reason: str,
+    ) -> ServoState:
+        self._mem.clearance_m = check.at_next_m
+        self._remember(status, check, req, scale, reason)
+        return nxt
+
+    def _remember(
+        self, status: GuardStatus, check: PathCheck | None, req: float, scale: float, reason: str
+    ) -> None:
+        world = self.world.current()
+        with self._lock:
+            ov = self._override
+        horizon = world.horizon_m
+        at = check.true_at_next_m if check else math.inf
+        self._mem.status = status
+        self._mem.report = GuardReport(
+            status=status,
+            clearance_m=at if at < horizon else None,
+            margin_m=req,
+            stopping_distance_m=check.stopping_distance_m if check else 0.0,
+            slow_down_m=self.cfg.slow_down_m,
+            speed_scale=scale,
+            closest_capsule=check.capsule if check else None,
+            closest_point_m=check.point_m if check else None,
+            obstacle=check.obstacle if check else "none",
+            other_capsule=check.other_capsule if check else None,
+            override=ov.active,
+            override_expires_in_s=ov.expires_at_s - self.clock.now() if ov.active else None,
+            override_by=ov.by,
+            no_map=world.n_points == 0,
+            map_points=world.n_points,
+            map_id=world.map_id,
+            map_age_s=self._wall() - world.built_at if world.n_points else None,
+            stops=self._mem.stops,
+            reason=reason,
+        )
+
+
+@dataclass
+class _Best:
+    c: float = math.inf
+    capsule: str | None = None
+    point: tuple[float, float, float] | None = None
+    obstacle: str = "none"
+    other: str | None = None
+
+
+def _max_travel(a0: F64, a1: F64, b0: F64, b1: F64) -> float:
+    """The farthest any capsule end moves between two placements (C, 3) each."""
+    return float(max(np.max(np.linalg.norm(b0 - a0, axis=1)), np.max(np.linalg.norm(b1 - a1, axis=1))))
+
+
+def _tuple3(v: F64) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _reason(check: PathCheck, req: float) -> str:
+    what = {"floor": "the floor", "point": "a map point", "self": f"{check.other_capsule}"}.get(
+        check.obstacle, "an obstacle"
+    )
+    return (
+        f"{check.capsule} would come within {check.clearance_m * 1000:.0f} mm of {what} "
+        f"(needs {req * 1000:.0f} mm at {check.v_link_m_s:.2f} m/s)"
+    )
+
+
+def empty_world_for(cfg: GuardConfig) -> CollisionWorld:
+    return CollisionWorld.empty(floor_z_m=cfg.floor_z_m, horizon_m=cfg.horizon_m)

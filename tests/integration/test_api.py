@@ -1,0 +1,210 @@
+"""Every REST route, including its refusals: roles, bad input, not homed, device faults."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+from support.app import OP, SUP, console, home, wait_for
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
+    with console(tmp_path_factory.mktemp("api")) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def homed(client: TestClient) -> TestClient:
+    home(client)
+    return client
+
+
+def state(client: TestClient) -> dict:  # type: ignore[type-arg]
+    return client.get("/api/state", headers=OP).json()
+
+
+def test_state_has_the_fixed_shape(client: TestClient) -> None:
+    s = state(client)
+    assert len(s["robot"]["q_rad"]) == 5 and len(s["robot"]["tcp_m"]) == 3
+    assert isinstance(s["robot"]["homed"], bool)
+    assert isinstance(s["ptu"]["pan_rad"], float) and isinstance(s["ptu"]["tilt_rad"], float)
+    for key in ("status", "clearance_m", "margin_m", "override"):
+        assert key in s["guard"]
+    assert isinstance(s["sim"]["contacts"], int)
+    assert s["sim"]["true_clearance_m"] is None or s["sim"]["true_clearance_m"] > 0
+
+
+def test_no_token_is_refused_with_401_and_a_reason(client: TestClient) -> None:
+    r = client.get("/api/state")
+    assert r.status_code == 401
+    assert "token" in r.json()["detail"]
+    assert client.get("/api/state", headers={"Authorization": "Bearer nope"}).status_code == 401
+    assert client.get("/api/health").status_code == 200
+
+
+def test_token_in_the_query_is_accepted(client: TestClient) -> None:
+    from support.app import SUPERVISOR
+
+    assert client.get(f"/api/state?token={SUPERVISOR}").status_code == 200
+
+
+@pytest.mark.parametrize(
+    ("method", "path", "body"),
+    [
+        ("post", "/api/robot/initialize", None),
+        ("post", "/api/robot/home", None),
+        ("post", "/api/robot/jog", {"mode": "joint", "velocity": [0.1, 0, 0, 0, 0], "duration_s": 0.1}),
+        ("post", "/api/robot/stop", None),
+        ("post", "/api/robot/gripper", {"action": "open"}),
+        ("post", "/api/robot/goto", {"pose": "scan"}),
+        ("put", "/api/ptu", {"pan_rad": 0.1, "tilt_rad": 0.0}),
+        ("post", "/api/ptu/reset-heading", None),
+        ("put", "/api/guard/override", {"active": True}),
+        ("put", "/api/robot/speed", {"level": 1}),
+    ],
+)
+def test_supervisors_cannot_command(client: TestClient, method: str, path: str, body) -> None:  # type: ignore[no-untyped-def]
+    before = state(client)["robot"]["q_rad"]
+    r = client.request(method, path, headers=SUP, json=body)
+    assert r.status_code == 403
+    assert "read-only" in r.json()["detail"]
+    assert state(client)["robot"]["q_rad"] == before
+
+
+def test_supervisors_read_state_events_ptu_and_guard(client: TestClient) -> None:
+    for path in ("/api/state", "/api/events", "/api/ptu", "/api/guard"):
+        assert client.get(path, headers=SUP).status_code == 200
+
+
+def test_jog_before_homing_is_a_409_conflict(tmp_path: Path) -> None:
+    with console(tmp_path) as c:
+        r = c.post("/api/robot/jog", headers=OP,
+                   json={"mode": "joint", "velocity": [0.5, 0, 0, 0, 0], "duration_s": 0.5})  # fmt: skip
+        assert r.status_code == 409
+        assert "not homed" in r.json()["detail"]
+        assert c.post("/api/robot/home", headers=OP).status_code == 409  # not initialized
+        assert c.post("/api/robot/goto", headers=OP, json={"pose": "scan"}).status_code == 409
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        {"mode": "joint", "velocity": [2, 0, 0, 0, 0], "duration_s": 0.5},
+        {"mode": "joint", "velocity": [0, 0, 0, 0], "duration_s": 0.5},
+        {"mode": "joint", "velocity": [0, 0, 0, 0, 0], "duration_s": 1.5},
+        {"mode": "joint", "velocity": [0, 0, 0, 0, 0], "duration_s": 0},
+        {"mode": "polar", "velocity": [0, 0, 0, 0, 0], "duration_s": 0.5},
+        {"mode": "joint", "velocity": ["x", 0, 0, 0, 0], "duration_s": 0.5},
+        {"mode": "joint", "velocity": [0, 0, 0, 0, 0]},
+        {"mode": "joint", "velocity": [0, 0, 0, 0, 0], "duration_s": 0.5, "extra": 1},
+    ],
+)
+def test_bad_jog_is_refused_with_422_and_changes_nothing(homed: TestClient, body) -> None:  # type: ignore[no-untyped-def]
+    before = state(homed)["robot"]["setpoint_q_rad"]
+    r = homed.post("/api/robot/jog", headers=OP, json=body)
+    assert r.status_code == 422
+    assert state(homed)["robot"]["setpoint_q_rad"] == before
+
+
+def test_nan_and_malformed_json_are_422_not_500(homed: TestClient) -> None:
+    r = homed.post("/api/robot/goto", headers={**OP, "content-type": "application/json"},
+                   content=b'{"q_rad": [NaN, 0, 0, 0, 0]}')  # fmt: skip
+    assert r.status_code == 422
+    r = homed.post("/api/robot/jog", headers={**OP, "content-type": "application/json"},
+                   content=b"{not json")  # fmt: skip
+    assert r.status_code == 422
+    r = homed.put("/api/ptu", headers={**OP, "content-type": "application/json"},
+                  content=b'{"pan_rad": Infinity, "tilt_rad": 0}')  # fmt: skip
+    assert r.status_code == 422
+
+
+def test_rest_jog_moves_the_joint_and_ends_by_itself(homed: TestClient) -> None:
+    q0 = state(homed)["robot"]["q_rad"]
+    r = homed.post("/api/robot/jog", headers=OP,
+                   json={"mode": "joint", "velocity": [0.5, 0, 0, 0, 0], "duration_s": 0.4})  # fmt: skip
+    assert r.status_code == 200
+    wait_for(lambda: state(homed)["robot"]["status"] == "idle" and
+             not any(state(homed)["robot"]["qd_rad_s"]))  # fmt: skip
+    q1 = state(homed)["robot"]["q_rad"]
+    assert q1[0] - q0[0] > 0.01
+    assert q1[1:] == pytest.approx(q0[1:], abs=1e-6)
+
+
+def test_goto_refuses_unknown_poses_and_out_of_limit_joints(homed: TestClient) -> None:
+    r = homed.post("/api/robot/goto", headers=OP, json={"pose": "moon"})
+    assert r.status_code == 422 and "known:" in r.json()["detail"]
+    r = homed.post("/api/robot/goto", headers=OP, json={"q_rad": [0, 3.0, 0, 0, 0]})
+    assert r.status_code == 422 and "shoulder" in r.json()["detail"]
+    r = homed.post("/api/robot/goto", headers=OP, json={"pose": "scan", "q_rad": [0, 0, 0, 0, 0]})
+    assert r.status_code == 422
+
+
+def test_goto_named_pose_reaches_it(homed: TestClient) -> None:
+    r = homed.post("/api/robot/goto", headers=OP, json={"pose": "scan"})
+    assert r.status_code == 202
+    goal = r.json()["q_goal_rad"]
+    wait_for(lambda: max(abs(a - b) for a, b in zip(state(homed)["robot"]["q_rad"], goal)) < 0.003,
+             timeout_s=20)  # fmt: skip
+
+
+def test_gripper_opens_and_refuses_nonsense(homed: TestClient) -> None:
+    assert homed.post("/api/robot/gripper", headers=OP, json={"opening_m": 0.03}).status_code == 200
+    wait_for(lambda: abs(state(homed)["robot"]["gripper_m"] - 0.03) < 1e-6)
+    assert homed.post("/api/robot/gripper", headers=OP, json={"opening_m": 0.09}).status_code == 422
+    assert homed.post("/api/robot/gripper", headers=OP, json={}).status_code == 422
+
+
+def test_ptu_moves_through_its_real_driver_and_refuses_out_of_limits(homed: TestClient) -> None:
+    r = homed.put("/api/ptu", headers=OP, json={"pan_rad": 0.3, "tilt_rad": -0.2})
+    assert r.status_code == 200
+    sent = r.json()
+    assert sent["pan_rad"] == pytest.approx(0.3, abs=0.001)  # quantized to PTU positions
+    wait_for(lambda: abs(homed.get("/api/ptu", headers=OP).json()["pan_rad"] - sent["pan_rad"]) < 1e-9)
+    r = homed.put("/api/ptu", headers=OP, json={"pan_rad": 3.0, "tilt_rad": 0})
+    assert r.status_code == 422 and r.json()["field"] == "pan_rad"
+    r = homed.post("/api/ptu/reset-heading", headers=OP)
+    assert r.status_code == 200 and r.json()["pan_rad"] == 0.0
+
+
+def test_speed_setting_is_validated(homed: TestClient) -> None:
+    assert homed.put("/api/robot/speed", headers=OP, json={"level": 2}).status_code == 200
+    assert state(homed)["robot"]["speed_level"] == 2
+    assert homed.put("/api/robot/speed", headers=OP, json={"level": 9}).status_code == 422
+    assert homed.put("/api/robot/speed", headers=OP, json={"level": -1}).status_code == 422
+
+
+def test_override_shows_in_state_and_is_logged(homed: TestClient) -> None:
+    assert homed.put("/api/guard/override", headers=OP, json={"active": True}).status_code == 200
+    wait_for(lambda: state(homed)["guard"]["override"])
+    assert homed.put("/api/guard/override", headers=OP, json={"active": False}).status_code == 200
+    kinds = [e["kind"] for e in homed.get("/api/events?limit=1000", headers=OP).json()["events"]]
+    assert "override_on" in kinds and "override_off" in kinds
+
+
+def test_events_page_through_startup_and_homing(homed: TestClient) -> None:
+    page = homed.get("/api/events?limit=2", headers=OP).json()
+    assert len(page["events"]) == 2
+    nxt = homed.get(f"/api/events?after_id={page['next_after_id']}&limit=1000", headers=OP).json()
+    kinds = [e["kind"] for e in page["events"] + nxt["events"]]
+    assert kinds[0] == "startup"
+    assert "home" in kinds and "initialize" in kinds
+    assert all(e["role"] in ("operator", "system", "supervisor") for e in nxt["events"])
+    assert homed.get("/api/events?limit=0", headers=OP).status_code == 422
+
+
+def test_openapi_documents_units(client: TestClient) -> None:
+    spec = client.get("/openapi.json").json()
+    jog = spec["components"]["schemas"]["JogRequest"]["properties"]
+    assert "seconds" in jog["duration_s"]["description"]
+    assert "/api/robot/jog" in spec["paths"]
+
+
+def test_true_clearance_is_finite_in_simulation(homed: TestClient) -> None:
+    s = state(homed)
+    c = s["sim"]["true_clearance_m"]
+    assert c is not None and math.isfinite(c) and c > 0
+    assert s["sim"]["contacts"] == 0
