@@ -1,0 +1,1 @@
+"""Mapping: scan patterns, the range sensors' voltage -> distance calibration, point clouds."""
