@@ -127,10 +127,12 @@ def test_rest_jog_moves_the_joint_and_ends_by_itself(homed: TestClient) -> None:
     r = homed.post("/api/robot/jog", headers=OP,
                    json={"mode": "joint", "velocity": [0.5, 0, 0, 0, 0], "duration_s": 0.4})  # fmt: skip
     assert r.status_code == 200
+    wait_for(lambda: state(homed)["robot"]["q_rad"][0] - q0[0] > 0.01)
     wait_for(lambda: state(homed)["robot"]["status"] == "idle" and
              not any(state(homed)["robot"]["qd_rad_s"]))  # fmt: skip
     q1 = state(homed)["robot"]["q_rad"]
-    assert q1[0] - q0[0] > 0.01
+    # 0.4 s at half of 0.6 rad/s, under the no-map speed cap: about 0.03 rad, then it stops
+    assert 0.01 < q1[0] - q0[0] < 0.2
     assert q1[1:] == pytest.approx(q0[1:], abs=1e-6)
 
 
@@ -172,7 +174,7 @@ def test_ptu_moves_through_its_real_driver_and_refuses_out_of_limits(homed: Test
 
 def test_speed_setting_is_validated(homed: TestClient) -> None:
     assert homed.put("/api/robot/speed", headers=OP, json={"level": 2}).status_code == 200
-    assert state(homed)["robot"]["speed_level"] == 2
+    wait_for(lambda: state(homed)["robot"]["speed_level"] == 2)
     assert homed.put("/api/robot/speed", headers=OP, json={"level": 9}).status_code == 422
     assert homed.put("/api/robot/speed", headers=OP, json={"level": -1}).status_code == 422
 
@@ -208,3 +210,24 @@ def test_true_clearance_is_finite_in_simulation(homed: TestClient) -> None:
     c = s["sim"]["true_clearance_m"]
     assert c is not None and math.isfinite(c) and c > 0
     assert s["sim"]["contacts"] == 0
+
+
+def test_a_silent_ptu_is_a_503_the_rig_stays_safe_and_the_driver_recovers(homed: TestClient) -> None:
+    rig = homed.app.state.rig  # type: ignore[attr-defined]
+    emulator = rig.devices.sim.ptu_emulator
+    emulator.fail_silently(True)
+    try:
+        r = homed.put("/api/ptu", headers=OP, json={"pan_rad": 0.2, "tilt_rad": 0.0})
+        assert r.status_code == 503
+        assert r.json()["device"] == "ptu"
+        wait_for(lambda: state(homed)["ptu"]["fault"] is not None)
+        # the arm still answers and moves
+        r = homed.post("/api/robot/jog", headers=OP,
+                       json={"mode": "joint", "velocity": [0, 0, 0, 0, 0.3], "duration_s": 0.2})  # fmt: skip
+        assert r.status_code == 200
+    finally:
+        emulator.fail_silently(False)
+    wait_for(lambda: state(homed)["ptu"]["fault"] is None, timeout_s=15)
+    assert homed.put("/api/ptu", headers=OP, json={"pan_rad": 0.1, "tilt_rad": 0.0}).status_code == 200
+    kinds = [e["kind"] for e in homed.get("/api/events?limit=1000", headers=OP).json()["events"]]
+    assert "device_fault" in kinds and "device_recovered" in kinds

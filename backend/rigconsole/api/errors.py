@@ -4,6 +4,7 @@ The server never answers 500 to a client's mistake."""
 from __future__ import annotations
 
 from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from rigconsole.errors import BadRequest, Conflict
@@ -15,7 +16,25 @@ def _body(error: str, detail: str, **extra: object) -> dict[str, object]:
     return {"error": error, "detail": detail, **extra}
 
 
+def _validation_detail(exc: RequestValidationError) -> list[dict[str, object]]:
+    """Which field and why; the offending input is not echoed (it may be NaN or huge)."""
+    return [
+        {"loc": [str(p) for p in err.get("loc", ())], "msg": str(err.get("msg", "")),
+         "type": str(err.get("type", ""))}  # fmt: skip
+        for err in exc.errors()
+    ]
+
+
 def install_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
+        detail = _validation_detail(exc)
+        first = detail[0] if detail else {"loc": [], "msg": "invalid request"}
+        field = ".".join(str(p) for p in first["loc"][1:]) or None  # type: ignore[index]
+        return JSONResponse(
+            {"error": "invalid_request", "detail": detail, "field": field}, status_code=422
+        )
+
     @app.exception_handler(BadRequest)
     async def _bad(_: Request, exc: BadRequest) -> JSONResponse:
         return JSONResponse(_body("bad_request", str(exc), field=exc.field), status_code=422)

@@ -181,6 +181,11 @@ class CollisionGuard:
     def report(self) -> GuardReport | None:
         return self._mem.report
 
+    def reset(self) -> None:
+        """Forget the last decision (after the arm was placed elsewhere, e.g. re-homed)."""
+        listeners = self._mem.listeners
+        self._mem = _Memory(listeners=listeners)
+
     # ---- the check ------------------------------------------------------------------------
     def check_path(self, q_now: F64, nxt: ServoState, p: ServoParams) -> PathCheck:
         """Sample the step q_now -> q_next and the braking path q_next -> q_stop."""

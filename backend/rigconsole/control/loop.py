@@ -154,6 +154,9 @@ class ServoLoop:
             self._command = None
             self._state = ServoState(q, np.zeros(5))
             self._snapshot = self._make_snapshot(q)
+        reset = getattr(self.guard, "reset", None)
+        if reset is not None:
+            reset()
 
     def snapshot(self) -> LoopSnapshot:
         return self._snapshot
