@@ -33,7 +33,7 @@ STATE_STREAM_HZ = 30.0
 
 def effective_config(settings: Settings) -> ConsoleConfig:
     cfg = load_config(settings.config_file)
-    updates = {}
+    updates: dict[str, object] = {}
     if settings.time_scale is not None:
         updates["sim"] = cfg.sim.model_copy(update={"time_scale": settings.time_scale})
     if settings.db_path is not None:

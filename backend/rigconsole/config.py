@@ -361,9 +361,9 @@ def load_config(extra: Path | None = None, config_dir: Path = DEFAULT_CONFIG_DIR
 def _mentions(path: Path, loc: tuple[int | str, ...]) -> bool:
     data: Any = _read_toml(path)
     for part in loc:
-        if isinstance(data, dict) and part in data:
-            data = data[part]
-        elif isinstance(data, list) and isinstance(part, int) and part < len(data):
+        in_dict = isinstance(data, dict) and part in data
+        in_list = isinstance(data, list) and isinstance(part, int) and part < len(data)
+        if in_dict or in_list:
             data = data[part]
         else:
             return False

@@ -226,8 +226,12 @@ class RigService:
         except ValueError as exc:
             raise BadRequest(str(exc), field="q_rad") from exc
         self.loop.command_goto(q_goal_rad, source="api", label=label)
-        self.events.record("goto", f"goto {label or 'joint goal'}", role=role,
-                           data={"q_goal_rad": [float(v) for v in q_goal_rad]})
+        self.events.record(
+            "goto",
+            f"goto {label or 'joint goal'}",
+            role=role,
+            data={"q_goal_rad": [float(v) for v in q_goal_rad]},
+        )
 
     def set_override(self, active: bool, role: str) -> None:
         if active:
@@ -248,9 +252,7 @@ class RigService:
         if not pmin <= pan_rad <= pmax:
             raise BadRequest(f"pan_rad must be within [{pmin:.3f}, {pmax:.3f}]", field="pan_rad")
         if not tmin <= tilt_rad <= tmax:
-            raise BadRequest(
-                f"tilt_rad must be within [{tmin:.3f}, {tmax:.3f}]", field="tilt_rad"
-            )
+            raise BadRequest(f"tilt_rad must be within [{tmin:.3f}, {tmax:.3f}]", field="tilt_rad")
         if self.ptu_reading.fault:
             raise DeviceError("ptu", self.ptu_reading.fault)
         with self._ptu_lock:

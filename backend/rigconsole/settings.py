@@ -24,7 +24,7 @@ class Settings(BaseSettings):
     config_file: Path | None = None
     operator_token: str = ""
     supervisor_token: str = ""
-    # refuse to start with generated tokens (the Dockerfile sets this: bind 0.0.0.0, tokens required)
+    # refuse to start with generated tokens (the Dockerfile sets this: it binds 0.0.0.0)
     require_tokens: bool = False
     # override the SQLite path from config (tests use a temporary directory)
     db_path: str | None = None

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
+
 from support.app import OP, SUP, console, home, wait_for
 
 
@@ -57,7 +58,11 @@ def test_token_in_the_query_is_accepted(client: TestClient) -> None:
     [
         ("post", "/api/robot/initialize", None),
         ("post", "/api/robot/home", None),
-        ("post", "/api/robot/jog", {"mode": "joint", "velocity": [0.1, 0, 0, 0, 0], "duration_s": 0.1}),
+        (
+            "post",
+            "/api/robot/jog",
+            {"mode": "joint", "velocity": [0.1, 0, 0, 0, 0], "duration_s": 0.1},
+        ),
         ("post", "/api/robot/stop", None),
         ("post", "/api/robot/gripper", {"action": "open"}),
         ("post", "/api/robot/goto", {"pose": "scan"}),
@@ -82,8 +87,11 @@ def test_supervisors_read_state_events_ptu_and_guard(client: TestClient) -> None
 
 def test_jog_before_homing_is_a_409_conflict(tmp_path: Path) -> None:
     with console(tmp_path) as c:
-        r = c.post("/api/robot/jog", headers=OP,
-                   json={"mode": "joint", "velocity": [0.5, 0, 0, 0, 0], "duration_s": 0.5})  # fmt: skip
+        r = c.post(
+            "/api/robot/jog",
+            headers=OP,
+            json={"mode": "joint", "velocity": [0.5, 0, 0, 0, 0], "duration_s": 0.5},
+        )
         assert r.status_code == 409
         assert "not homed" in r.json()["detail"]
         assert c.post("/api/robot/home", headers=OP).status_code == 409  # not initialized
@@ -111,25 +119,38 @@ def test_bad_jog_is_refused_with_422_and_changes_nothing(homed: TestClient, body
 
 
 def test_nan_and_malformed_json_are_422_not_500(homed: TestClient) -> None:
-    r = homed.post("/api/robot/goto", headers={**OP, "content-type": "application/json"},
-                   content=b'{"q_rad": [NaN, 0, 0, 0, 0]}')  # fmt: skip
+    r = homed.post(
+        "/api/robot/goto",
+        headers={**OP, "content-type": "application/json"},
+        content=b'{"q_rad": [NaN, 0, 0, 0, 0]}',
+    )
     assert r.status_code == 422
-    r = homed.post("/api/robot/jog", headers={**OP, "content-type": "application/json"},
-                   content=b"{not json")  # fmt: skip
+    r = homed.post(
+        "/api/robot/jog", headers={**OP, "content-type": "application/json"}, content=b"{not json"
+    )
     assert r.status_code == 422
-    r = homed.put("/api/ptu", headers={**OP, "content-type": "application/json"},
-                  content=b'{"pan_rad": Infinity, "tilt_rad": 0}')  # fmt: skip
+    r = homed.put(
+        "/api/ptu",
+        headers={**OP, "content-type": "application/json"},
+        content=b'{"pan_rad": Infinity, "tilt_rad": 0}',
+    )
     assert r.status_code == 422
 
 
 def test_rest_jog_moves_the_joint_and_ends_by_itself(homed: TestClient) -> None:
     q0 = state(homed)["robot"]["q_rad"]
-    r = homed.post("/api/robot/jog", headers=OP,
-                   json={"mode": "joint", "velocity": [0.5, 0, 0, 0, 0], "duration_s": 0.4})  # fmt: skip
+    r = homed.post(
+        "/api/robot/jog",
+        headers=OP,
+        json={"mode": "joint", "velocity": [0.5, 0, 0, 0, 0], "duration_s": 0.4},
+    )
     assert r.status_code == 200
     wait_for(lambda: state(homed)["robot"]["q_rad"][0] - q0[0] > 0.01)
-    wait_for(lambda: state(homed)["robot"]["status"] == "idle" and
-             not any(state(homed)["robot"]["qd_rad_s"]))  # fmt: skip
+    wait_for(
+        lambda: (
+            state(homed)["robot"]["status"] == "idle" and not any(state(homed)["robot"]["qd_rad_s"])
+        )
+    )
     q1 = state(homed)["robot"]["q_rad"]
     # 0.4 s at half of 0.6 rad/s, under the no-map speed cap: about 0.03 rad, then it stops
     assert 0.01 < q1[0] - q0[0] < 0.2
@@ -149,8 +170,12 @@ def test_goto_named_pose_reaches_it(homed: TestClient) -> None:
     r = homed.post("/api/robot/goto", headers=OP, json={"pose": "scan"})
     assert r.status_code == 202
     goal = r.json()["q_goal_rad"]
-    wait_for(lambda: max(abs(a - b) for a, b in zip(state(homed)["robot"]["q_rad"], goal)) < 0.003,
-             timeout_s=20)  # fmt: skip
+
+    def at_goal() -> bool:
+        q = state(homed)["robot"]["q_rad"]
+        return max(abs(a - b) for a, b in zip(q, goal, strict=True)) < 0.003
+
+    wait_for(at_goal, timeout_s=20)
 
 
 def test_gripper_opens_and_refuses_nonsense(homed: TestClient) -> None:
@@ -165,7 +190,9 @@ def test_ptu_moves_through_its_real_driver_and_refuses_out_of_limits(homed: Test
     assert r.status_code == 200
     sent = r.json()
     assert sent["pan_rad"] == pytest.approx(0.3, abs=0.001)  # quantized to PTU positions
-    wait_for(lambda: abs(homed.get("/api/ptu", headers=OP).json()["pan_rad"] - sent["pan_rad"]) < 1e-9)
+    wait_for(
+        lambda: abs(homed.get("/api/ptu", headers=OP).json()["pan_rad"] - sent["pan_rad"]) < 1e-9
+    )
     r = homed.put("/api/ptu", headers=OP, json={"pan_rad": 3.0, "tilt_rad": 0})
     assert r.status_code == 422 and r.json()["field"] == "pan_rad"
     r = homed.post("/api/ptu/reset-heading", headers=OP)
@@ -212,7 +239,9 @@ def test_true_clearance_is_finite_in_simulation(homed: TestClient) -> None:
     assert s["sim"]["contacts"] == 0
 
 
-def test_a_silent_ptu_is_a_503_the_rig_stays_safe_and_the_driver_recovers(homed: TestClient) -> None:
+def test_a_silent_ptu_is_a_503_the_rig_stays_safe_and_the_driver_recovers(
+    homed: TestClient,
+) -> None:
     rig = homed.app.state.rig  # type: ignore[attr-defined]
     emulator = rig.devices.sim.ptu_emulator
     emulator.fail_silently(True)
@@ -222,12 +251,17 @@ def test_a_silent_ptu_is_a_503_the_rig_stays_safe_and_the_driver_recovers(homed:
         assert r.json()["device"] == "ptu"
         wait_for(lambda: state(homed)["ptu"]["fault"] is not None)
         # the arm still answers and moves
-        r = homed.post("/api/robot/jog", headers=OP,
-                       json={"mode": "joint", "velocity": [0, 0, 0, 0, 0.3], "duration_s": 0.2})  # fmt: skip
+        r = homed.post(
+            "/api/robot/jog",
+            headers=OP,
+            json={"mode": "joint", "velocity": [0, 0, 0, 0, 0.3], "duration_s": 0.2},
+        )
         assert r.status_code == 200
     finally:
         emulator.fail_silently(False)
     wait_for(lambda: state(homed)["ptu"]["fault"] is None, timeout_s=15)
-    assert homed.put("/api/ptu", headers=OP, json={"pan_rad": 0.1, "tilt_rad": 0.0}).status_code == 200
+    assert (
+        homed.put("/api/ptu", headers=OP, json={"pan_rad": 0.1, "tilt_rad": 0.0}).status_code == 200
+    )
     kinds = [e["kind"] for e in homed.get("/api/events?limit=1000", headers=OP).json()["events"]]
     assert "device_fault" in kinds and "device_recovered" in kinds

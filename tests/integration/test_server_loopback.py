@@ -9,9 +9,9 @@ from pathlib import Path
 
 import httpx
 import uvicorn
-from support.app import OP, settings
 
 from rigconsole.app import create_app
+from support.app import OP, settings
 
 
 def _free_port() -> int:

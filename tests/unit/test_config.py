@@ -53,7 +53,7 @@ def test_named_pose_outside_limits_is_refused(tmp_path: Path) -> None:
 def test_serial_driver_needs_a_port(tmp_path: Path) -> None:
     bad = tmp_path / "serial.toml"
     bad.write_text('[rig.ptu]\ndriver = "serial"\n')
-    with pytest.raises(ConfigError, match="serial.port"):
+    with pytest.raises(ConfigError, match=r"serial\.port"):
         load_config(bad)
 
 

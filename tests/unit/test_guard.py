@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from support.guarded import CFG, make_guarded, wall_points
 
 from rigconsole.control.commands import Mode
 from rigconsole.control.guard import GuardStatus
 from rigconsole.control.servo import ServoState
+from support.guarded import CFG, make_guarded, wall_points
 
 BASE = CFG.guard.base_margin_m
 SCAN = np.array(CFG.arm.named_poses["scan"])
@@ -57,10 +57,10 @@ def test_moving_tangentially_at_the_same_distance_is_not_stopped() -> None:
     for _ in range(900):
         g.jog(Mode.XYZ, (1, 0, 0, 0, 0), 1)
     g.tick(30)
-    x0, y0, _ = g.kin.tcp_m(g.arm.read_joints())
+    _x0, y0, _ = g.kin.tcp_m(g.arm.read_joints())
     c0 = g.true_clearance_m()
     g.jog(Mode.XYZ, (0, 1, 0, 0, 0), 100)  # along the wall
-    x1, y1, _ = g.kin.tcp_m(g.arm.read_joints())
+    _x1, y1, _ = g.kin.tcp_m(g.arm.read_joints())
     assert y1 - y0 > 0.03
     assert g.true_clearance_m() >= BASE
     assert abs(g.true_clearance_m() - c0) < 0.02
@@ -74,7 +74,9 @@ def test_override_lets_the_arm_into_the_margin_slowly_shows_and_expires() -> Non
     speeds = []
     for _ in range(200):
         g.jog(Mode.XYZ, (1, 0, 0, 0, 0), 1)
-        speeds.append(np.max(np.abs(g.loop.snapshot().setpoint_qd_rad_s) / g.loop.params.v_max_rad_s))
+        speeds.append(
+            np.max(np.abs(g.loop.snapshot().setpoint_qd_rad_s) / g.loop.params.v_max_rad_s)
+        )
     report = g.guard.report()
     assert report is not None and report.override and report.status is GuardStatus.OVERRIDE
     assert g.true_clearance_m() < BASE  # inside the margin ...

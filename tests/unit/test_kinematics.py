@@ -53,7 +53,9 @@ def test_ik_round_trips_fk_over_thousands_of_configurations(kin: ArmKinematics) 
         # every branch reaches the same tool pose
         for sol in solutions:
             p = kin.tool_pose(sol)
-            worst_m = max(worst_m, float(np.max(np.abs(np.subtract(p.position_m, pose.position_m)))))
+            worst_m = max(
+                worst_m, float(np.max(np.abs(np.subtract(p.position_m, pose.position_m))))
+            )
             assert math.isclose(
                 math.remainder(p.pitch_rad - pose.pitch_rad, 2 * math.pi), 0, abs_tol=1e-9
             )

@@ -19,8 +19,11 @@ def _body(error: str, detail: str, **extra: object) -> dict[str, object]:
 def _validation_detail(exc: RequestValidationError) -> list[dict[str, object]]:
     """Which field and why; the offending input is not echoed (it may be NaN or huge)."""
     return [
-        {"loc": [str(p) for p in err.get("loc", ())], "msg": str(err.get("msg", "")),
-         "type": str(err.get("type", ""))}  # fmt: skip
+        {
+            "loc": [str(p) for p in err.get("loc", ())],
+            "msg": str(err.get("msg", "")),
+            "type": str(err.get("type", "")),
+        }
         for err in exc.errors()
     ]
 
@@ -53,6 +56,4 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(DeviceError)
     async def _device(_: Request, exc: DeviceError) -> JSONResponse:
-        return JSONResponse(
-            _body("device_fault", str(exc), device=exc.device), status_code=503
-        )
+        return JSONResponse(_body("device_fault", str(exc), device=exc.device), status_code=503)

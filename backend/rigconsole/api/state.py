@@ -20,8 +20,13 @@ def _num(v: float) -> float | None:
 def guard_state(rig: RigService) -> dict[str, Any]:
     report = rig.guard.report()
     if report is None:
-        return {"status": "starting", "clearance_m": None, "margin_m": rig.cfg.guard.base_margin_m,
-                "override": False, "no_map": rig.world.current().n_points == 0}  # fmt: skip
+        return {
+            "status": "starting",
+            "clearance_m": None,
+            "margin_m": rig.cfg.guard.base_margin_m,
+            "override": False,
+            "no_map": rig.world.current().n_points == 0,
+        }
     out = dict(report.__dict__)
     out["status"] = report.status.value
     out["clearance_m"] = None if report.clearance_m is None else _num(report.clearance_m)

@@ -42,7 +42,10 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
     sj = _time_us(lambda i: servo_step(state, joint, 0.0, 0.5, p, kin), n)
     sx = _time_us(lambda i: servo_step(state, xyz, 0.0, 0.5, p, kin), n)
     rows = {
-        "fk_one": fk, "ik_one": ik, "servo_step_joint": sj, "servo_step_xyz": sx,
+        "fk_one": fk,
+        "ik_one": ik,
+        "servo_step_joint": sj,
+        "servo_step_xyz": sx,
     }
     for name, (med, p99) in rows.items():
         yield {"case": name, "median_us": round(med, 2), "p99_us": round(p99, 2), "n": n}

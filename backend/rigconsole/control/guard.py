@@ -218,8 +218,13 @@ class CollisionGuard:
             if res_i.clearance_m < best.c:
                 pt = None if res_i.point_m is None else _tuple3(res_i.point_m)
                 idx = res_i.capsule_index
-                best = _Best(res_i.clearance_m, self.capsules.names[idx] if idx >= 0 else None,
-                             pt, res_i.obstacle, None)  # fmt: skip
+                best = _Best(
+                    res_i.clearance_m,
+                    self.capsules.names[idx] if idx >= 0 else None,
+                    pt,
+                    res_i.obstacle,
+                    None,
+                )
             if i == n_step - 1:
                 at_next = res_i.clearance_m
         world_min, world_next = best.c, at_next
@@ -228,14 +233,29 @@ class CollisionGuard:
         k = int(np.argmin(self_c))
         if self_c[k] + shift < best.c:
             a, b = self.capsules.self_pairs[int(pair[k])]
-            best = _Best(float(self_c[k]) + shift, self.capsules.names[a], None, "self",
-                         self.capsules.names[b])  # fmt: skip
+            best = _Best(
+                float(self_c[k]) + shift,
+                self.capsules.names[a],
+                None,
+                "self",
+                self.capsules.names[b],
+            )
         self_next = float(self_c[n_step - 1])
         at_next = min(world_next, self_next + shift)
         v_link = step_m / p.dt_s
-        return PathCheck(best.c, world_min, at_next, min(world_next, self_next), best.capsule,
-                         best.point, best.obstacle, best.other, v_link, stop_m,
-                         len(samples))  # fmt: skip
+        return PathCheck(
+            best.c,
+            world_min,
+            at_next,
+            min(world_next, self_next),
+            best.capsule,
+            best.point,
+            best.obstacle,
+            best.other,
+            v_link,
+            stop_m,
+            len(samples),
+        )
 
     def required_m(self, v_link_m_s: float, override: bool) -> float:
         base = self.cfg.override_min_clearance_m if override else self.cfg.base_margin_m
@@ -301,11 +321,18 @@ class CollisionGuard:
         reason = _reason(check, req)
         if self._mem.status is not GuardStatus.STOPPED:
             self._mem.stops += 1
-            self._emit("guard_stop", reason, {
-                "clearance_m": check.clearance_m, "required_m": req, "capsule": check.capsule,
-                "obstacle": check.obstacle, "point_m": check.point_m,
-                "other_capsule": check.other_capsule,
-            })  # fmt: skip
+            self._emit(
+                "guard_stop",
+                reason,
+                {
+                    "clearance_m": check.clearance_m,
+                    "required_m": req,
+                    "capsule": check.capsule,
+                    "obstacle": check.obstacle,
+                    "point_m": check.point_m,
+                    "other_capsule": check.other_capsule,
+                },
+            )
         result = ServoState(braked.q_rad, braked.qd_rad_s, state.status)
         self._accept(result, after, req, GuardStatus.STOPPED, 0.0, reason)
         return result
@@ -366,7 +393,9 @@ class _Best:
 
 def _max_travel(a0: F64, a1: F64, b0: F64, b1: F64) -> float:
     """The farthest any capsule end moves between two placements (C, 3) each."""
-    return float(max(np.max(np.linalg.norm(b0 - a0, axis=1)), np.max(np.linalg.norm(b1 - a1, axis=1))))
+    return float(
+        max(np.max(np.linalg.norm(b0 - a0, axis=1)), np.max(np.linalg.norm(b1 - a1, axis=1)))
+    )
 
 
 def _tuple3(v: F64) -> tuple[float, float, float]:

@@ -25,7 +25,6 @@ from rigconsole.control.commands import (
     Mode,
     ServoStatus,
     StopCommand,
-    VelocityCommand,
 )
 from rigconsole.hardware.protocols import F64
 from rigconsole.kinematics.arm import ArmKinematics
@@ -108,9 +107,10 @@ def desired_velocity(
 def _xyz_velocity(
     v: F64, q_rad: F64, speed_fraction: float, p: ServoParams, kin: ArmKinematics
 ) -> tuple[F64, ServoStatus]:
-    task = np.concatenate(
-        [v[:3] * p.max_tcp_speed_m_s, v[3:] * p.max_tool_rate_rad_s]
-    ) * speed_fraction
+    task = (
+        np.concatenate([v[:3] * p.max_tcp_speed_m_s, v[3:] * p.max_tool_rate_rad_s])
+        * speed_fraction
+    )
     qd, lam = _dls(kin, q_rad, task)
     # midpoint rule: the Jacobian half a tick ahead keeps straight lines straight
     qd, lam = _dls(kin, q_rad + 0.5 * p.dt_s * qd, task)

@@ -66,7 +66,7 @@ class ArmKinematics:
 
     # ---- forward -------------------------------------------------------------------------
     def frames(self, q_rad: F64) -> F64:
-        """base2frame_i for i = 0..5 (frame 0 = base, frame 5 = TCP). q: (..., 5) -> (..., 6, 4, 4)."""
+        """base2frame_i for i = 0..5 (0 = base, 5 = TCP): q (..., 5) -> (..., 6, 4, 4)."""
         q = np.asarray(q_rad, dtype=np.float64)
         return chain(dh_transforms(q, self.a_m, self.alpha_rad, self.d_m))
 
@@ -122,10 +122,7 @@ class ArmKinematics:
         a1, a2, a3 = float(self.a_m[0]), float(self.a_m[1]), float(self.a_m[2])
         d1, d5 = float(self.d_m[0]), float(self.d_m[4])
         rho = math.hypot(x, y)
-        if rho < 1e-9 and not base_flip:
-            q1 = 0.0
-        else:
-            q1 = math.atan2(y, x)
+        q1 = 0.0 if rho < 1e-09 and not base_flip else math.atan2(y, x)
         r = rho
         if base_flip:
             q1 = _wrap(q1 + math.pi)

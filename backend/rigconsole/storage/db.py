@@ -71,8 +71,8 @@ class EventLog:
 
     def __init__(self, db: Database) -> None:
         self.db = db
-        self._queue: queue.Queue[tuple[float, str, str, str, dict[str, Any]] | None] = (
-            queue.Queue(maxsize=10_000)
+        self._queue: queue.Queue[tuple[float, str, str, str, dict[str, Any]] | None] = queue.Queue(
+            maxsize=10_000
         )
         self.dropped = 0  # events lost because the queue was full (never expected)
         self._writer = threading.Thread(target=self._write_loop, name="event-writer", daemon=True)
@@ -118,9 +118,7 @@ class EventLog:
         self.flush()
         return self._insert(time.time(), kind, role, message, data or {})
 
-    def page(
-        self, *, after_id: int = 0, limit: int = 100, kind: str | None = None
-    ) -> list[Event]:
+    def page(self, *, after_id: int = 0, limit: int = 100, kind: str | None = None) -> list[Event]:
         self.flush()
         sql = "SELECT id, t_unix_s, kind, role, message, data FROM events WHERE id > ?"
         params: list[Any] = [after_id]

@@ -19,8 +19,13 @@ def _state(rig: RigService) -> PtuState:
     pmin, pmax, tmin, tmax = rig.ptu_limits_rad
     age = time.monotonic() - rig.ptu_reading.t_s if rig.ptu_reading.t_s else float("inf")
     return PtuState(
-        pan_rad=pan, tilt_rad=tilt, pan_min_rad=pmin, pan_max_rad=pmax,
-        tilt_min_rad=tmin, tilt_max_rad=tmax, fault=rig.ptu_reading.fault,
+        pan_rad=pan,
+        tilt_rad=tilt,
+        pan_min_rad=pmin,
+        pan_max_rad=pmax,
+        tilt_min_rad=tmin,
+        tilt_max_rad=tmax,
+        fault=rig.ptu_reading.fault,
         age_s=min(age, 1e9),
     )
 

@@ -40,9 +40,7 @@ def jog(body: JogRequest, rig: RigDep, _role: OperatorDep) -> JogAccepted:
     """Hold a velocity for duration_s (≤ 1 s) through the servo loop and its limits."""
     v = body.velocity
     expires = rig.jog(Mode(body.mode), (v[0], v[1], v[2], v[3], v[4]), body.duration_s)
-    return JogAccepted(
-        mode=body.mode, velocity=v, duration_s=body.duration_s, expires_at_s=expires
-    )
+    return JogAccepted(mode=body.mode, velocity=v, duration_s=body.duration_s, expires_at_s=expires)
 
 
 @router.post("/stop", response_model=Accepted)
