@@ -47,23 +47,40 @@ def test_a_command_away_from_the_obstacle_moves_the_stopped_arm_at_once() -> Non
     q_before = g.arm.read_joints()
     g.jog(Mode.XYZ, (-1, 0, 0, 0, 0), 1)
     assert np.any(g.loop.snapshot().setpoint_q_rad != q_before)
-    g.jog(Mode.XYZ, (-1, 0, 0, 0, 0), 20)
+    g.jog(Mode.XYZ, (-1, 0, 0, 0, 0), 50)
     assert g.true_clearance_m() > BASE + 0.005
 
 
 def test_moving_tangentially_at_the_same_distance_is_not_stopped() -> None:
-    g = make_guarded(wall_points(0.56))
-    # approach slowly until the guard holds the arm near the wall
-    for _ in range(900):
-        g.jog(Mode.XYZ, (1, 0, 0, 0, 0), 1)
-    g.tick(30)
-    _x0, y0, _ = g.kin.tcp_m(g.arm.read_joints())
-    c0 = g.true_clearance_m()
-    g.jog(Mode.XYZ, (0, 1, 0, 0, 0), 100)  # along the wall
-    _x1, y1, _ = g.kin.tcp_m(g.arm.read_joints())
+    def near_the_wall():  # type: ignore[no-untyped-def]
+        g = make_guarded(wall_points(0.56))
+        for _ in range(900):
+            g.jog(Mode.XYZ, (1, 0, 0, 0, 0), 1)
+        g.jog(Mode.XYZ, (-1, 0, 0, 0, 0), 12)  # back off a little
+        g.tick(40)
+        return g
+
+    along, towards = near_the_wall(), near_the_wall()
+    c0 = along.true_clearance_m()
+    assert BASE < c0 < BASE + 0.02
+    y0 = along.kin.tcp_m(along.arm.read_joints())[1]
+    statuses = set()
+    for _ in range(100):
+        along.jog(Mode.XYZ, (0, 1, 0, 0, 0), 1)  # along the wall
+        statuses.add(along.guard.report().status)  # type: ignore[union-attr]
+    y1 = along.kin.tcp_m(along.arm.read_joints())[1]
     assert y1 - y0 > 0.03
-    assert g.true_clearance_m() >= BASE
-    assert abs(g.true_clearance_m() - c0) < 0.02
+    assert GuardStatus.STOPPED not in statuses
+    assert along.true_clearance_m() >= BASE
+    # the same distance and command speed, towards the wall: held back, then stopped
+    x0 = towards.kin.tcp_m(towards.arm.read_joints())[0]
+    for _ in range(100):
+        towards.jog(Mode.XYZ, (1, 0, 0, 0, 0), 1)
+    x1 = towards.kin.tcp_m(towards.arm.read_joints())[0]
+    assert x1 - x0 < 0.01 < y1 - y0
+    for _ in range(400):
+        towards.jog(Mode.XYZ, (1, 0, 0, 0, 0), 1)
+    assert towards.guard.report().status is GuardStatus.STOPPED  # type: ignore[union-attr]
 
 
 def test_override_lets_the_arm_into_the_margin_slowly_shows_and_expires() -> None:

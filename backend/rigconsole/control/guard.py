@@ -3,30 +3,35 @@ setpoint and the path the arm would take to brake from it.
 
 Why this shape. The old system checked the current pose and could be defeated by nudging: each
 nudge moved a little before the stop. MoveIt Servo checks the current state at 10 Hz against
-fixed thresholds. Here a step is accepted only if, from the next setpoint, braking at the
-configured deceleration keeps every capsule outside the required clearance all the way to rest:
+fixed thresholds. Here a step is accepted only if the whole path the arm could still take keeps
+every capsule outside the required clearance: the step q_now -> q_next, then ``latency_s`` of
+coasting (the real arm trails its setpoint), then braking at the configured deceleration.
 
-    required_m = base_margin_m + v_link * latency_s + sweep_resolution_m / 2
+The servo's limiter brakes every joint with one common scale, so coasting and braking follow the
+straight joint-space segment from q_next to q_stop = q_next + qd_next * (latency_s + T / 2),
+T = max_j |qd_j| / a_j, and that segment is what is checked, sampled so that no capsule point
+moves more than ``sweep_resolution_m`` between samples (so a thin obstacle cannot be tunnelled,
+and the clearance between two samples is at least the smaller one minus half the resolution).
+Every sample must keep
 
-``v_link`` is the fastest capsule point's speed in this step; the latency term covers the time
-the real arm trails its setpoint; the half resolution covers motion between two sampled checks
-(no capsule point moves more than ``sweep_resolution_m`` between samples, so the clearance
-between two samples is at least the smaller sample minus half of it). The servo's limiter brakes
-every joint with one common scale, so the braking path is the straight joint-space segment from
-q_next to q_stop = q_next + qd_next * T / 2 (T = max_j |qd_j| / a_j), and that segment is
-exactly what is checked. Since every accepted state carries a verified braking path, braking is
-always possible and always safe: the invariant is that the arm can stop outside the base margin.
+    required_m = base_margin_m + sweep_resolution_m / 2
+
+The margin grows with speed through the path: at speed v the arm needs, in its direction of
+motion, about v * latency_s + v^2 / (2 a) more room than at rest (reported as ``margin_m``),
+while a tangential motion keeps its clearance along the path and is not stopped. Since every
+accepted state carries a verified braking path, braking is always possible and always safe:
+the invariant is that the arm can stop outside the base margin, whatever it is commanded next.
 
 The decision, with c_path the smallest clearance along step + braking path:
 
 - c_path >= required + slow_down: clear, full speed;
+- else, if the whole path stays farther than the current clearance (by ``away_tolerance_m``),
+  the step moves away and is allowed at full speed, wherever the arm is (so it can steer out);
 - required <= c_path < required + slow_down: slowing; the desired velocity is scaled by
   s = (c_path - required) / slow_down, a linear ramp from full speed at the band's outer edge
   down to ``min_slow_scale`` near the required clearance (speed proportional to the remaining
   distance: an exponential approach with time constant slow_down / v), re-proposed under the
   acceleration limit and re-checked; the hard check below still decides at the edge;
-- otherwise, if the whole path stays farther than the current clearance (by
-  ``away_tolerance_m``), the step moves away and is allowed (so the operator can steer out);
 - otherwise: brake at full deceleration ("stopped").
 
 The direction matters by construction: moving tangentially keeps c_path near the current
@@ -83,7 +88,8 @@ class PathCheck:
 class GuardReport:
     status: GuardStatus
     clearance_m: float | None  # at the accepted setpoint; None if beyond the horizon
-    margin_m: float  # the clearance required at this speed
+    margin_m: float  # clearance needed ahead at this speed: required + coasting + braking
+    required_m: float  # what every sample of the path must keep
     stopping_distance_m: float
     slow_down_m: float
     speed_scale: float
@@ -118,6 +124,7 @@ class _Memory:
     clearance_m: float = math.inf
     report: GuardReport | None = None
     stops: int = 0
+    stop_ref_m: float | None = None  # clearance where the last stop happened, until left
     listeners: list[GuardEvent] = field(default_factory=list)
 
 
@@ -191,7 +198,8 @@ class CollisionGuard:
         """Sample the step q_now -> q_next and the braking path q_next -> q_stop."""
         qd = nxt.qd_rad_s
         t_stop = float(np.max(np.abs(qd) / p.a_max_rad_s2))
-        q_stop = nxt.q_rad + qd * t_stop / 2
+        # the arm trails its setpoint by latency_s, then brakes: both lie along qd
+        q_stop = nxt.q_rad + qd * (self.cfg.latency_s + t_stop / 2)
         ends = np.stack([q_now, nxt.q_rad, q_stop])
         p0, p1 = self.capsules.segments(ends)
         step_m = _max_travel(p0[0], p1[0], p0[1], p1[1])
@@ -257,9 +265,10 @@ class CollisionGuard:
             len(samples),
         )
 
-    def required_m(self, v_link_m_s: float, override: bool) -> float:
+    def required_m(self, override: bool) -> float:
+        """The clearance every sample of the path must keep (speed enters through the path)."""
         base = self.cfg.override_min_clearance_m if override else self.cfg.base_margin_m
-        return base + v_link_m_s * self.cfg.latency_s + self.cfg.sweep_resolution_m / 2
+        return base + self.cfg.sweep_resolution_m / 2
 
     def __call__(
         self, state: ServoState, proposal: ServoState, qd_desired: F64, p: ServoParams
@@ -277,31 +286,39 @@ class CollisionGuard:
         if cap < 1.0:
             proposal = self._capped(state, proposal, qd_desired, cap, p)
         check = self.check_path(state.q_rad, proposal, p)
-        req = self.required_m(check.v_link_m_s, override)
-        if self._mem.status is GuardStatus.STOPPED:
-            req += self.cfg.restart_hysteresis_m
-        moving = bool(np.any(proposal.q_rad != state.q_rad))
         c_now = self._mem.clearance_m
+        stop_ref = self._mem.stop_ref_m
+        was_stopped = stop_ref is not None
+        # after a stop, closing in on the stop's clearance needs a little extra room (no
+        # stop/go chatter); tangential moves (within closing_tolerance_m of it) need none
+        closing = (
+            stop_ref is not None and check.clearance_m < stop_ref - self.cfg.closing_tolerance_m
+        )
+        hyst = self.cfg.restart_hysteresis_m if closing else 0.0
+        req = self.required_m(override) + hyst
+        moving = bool(np.any(proposal.q_rad != state.q_rad))
         ok_status = GuardStatus.OVERRIDE if override else GuardStatus.CLEAR
         if not moving:
-            status = ok_status if check.clearance_m >= req else GuardStatus.STOPPED
-            if self._mem.status is GuardStatus.STOPPED and check.clearance_m < req + 1e-9:
-                status = GuardStatus.STOPPED
+            held = (
+                self._mem.status is GuardStatus.STOPPED
+                and check.clearance_m < req + self.cfg.restart_hysteresis_m
+            )
+            status = GuardStatus.STOPPED if held or check.clearance_m < req else ok_status
             return self._accept(proposal, check, req, status, 1.0, "holding")
         if check.clearance_m >= req and check.world_m >= req + self.cfg.slow_down_m:
             return self._accept(proposal, check, req, ok_status, 1.0, "")
+        if check.clearance_m > c_now + self.cfg.away_tolerance_m:  # never slow a retreat
+            return self._accept(proposal, check, req, GuardStatus.MOVING_AWAY, 1.0, "moving away")
         if check.clearance_m >= req:
             x = min(1.0, (check.world_m - req) / self.cfg.slow_down_m)
             s = max(self.cfg.min_slow_scale, x)
             slowed, _ = propose(state, qd_desired * cap * s, p)
             slowed = ServoState(slowed.q_rad, slowed.qd_rad_s, proposal.status)
             check_s = self.check_path(state.q_rad, slowed, p)
-            req_s = self.required_m(check_s.v_link_m_s, override)
+            req_s = req
             if check_s.clearance_m >= req_s:
                 status = GuardStatus.OVERRIDE if override else GuardStatus.SLOWING
                 return self._accept(slowed, check_s, req_s, status, s, "near an obstacle")
-        if check.clearance_m > c_now + self.cfg.away_tolerance_m:
-            return self._accept(proposal, check, req, GuardStatus.MOVING_AWAY, 1.0, "moving away")
         return self._brake(state, check, req, p)
 
     # ---- outcomes -------------------------------------------------------------------------
@@ -319,7 +336,8 @@ class CollisionGuard:
         # the braking step follows the path verified on the previous tick; report where it is
         after = self.check_path(state.q_rad, braked, p)
         reason = _reason(check, req)
-        if self._mem.status is not GuardStatus.STOPPED:
+        if self._mem.stop_ref_m is None:  # a new stop, not the same one held on
+            self._mem.stop_ref_m = self._mem.clearance_m
             self._mem.stops += 1
             self._emit(
                 "guard_stop",
@@ -347,6 +365,9 @@ class CollisionGuard:
         reason: str,
     ) -> ServoState:
         self._mem.clearance_m = check.at_next_m
+        ref = self._mem.stop_ref_m
+        if ref is not None and check.at_next_m > ref + self.cfg.restart_hysteresis_m:
+            self._mem.stop_ref_m = None  # the arm has really left the stop: re-armed
         self._remember(status, check, req, scale, reason)
         return nxt
 
@@ -362,7 +383,8 @@ class CollisionGuard:
         self._mem.report = GuardReport(
             status=status,
             clearance_m=at if at < horizon else None,
-            margin_m=req,
+            margin_m=req + (check.stopping_distance_m if check else 0.0),
+            required_m=req,
             stopping_distance_m=check.stopping_distance_m if check else 0.0,
             slow_down_m=self.cfg.slow_down_m,
             speed_scale=scale,
