@@ -12,13 +12,18 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import FastAPI, WebSocket, WebSocketDisconnect
-from fastapi.responses import HTMLResponse
+from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.staticfiles import StaticFiles
 
 from rigconsole import __version__
+from rigconsole.api import ws_teleop
 from rigconsole.api.auth import TokenAuth, token_from
 from rigconsole.api.errors import install_error_handlers
 from rigconsole.api.routes import events as events_routes
 from rigconsole.api.routes import guard, ptu, robot, state
+from rigconsole.api.routes import plans as plans_routes
+from rigconsole.api.routes import scans as scans_routes
+from rigconsole.api.routes import video as video_routes
 from rigconsole.api.state import build_state
 from rigconsole.clock import Clock, MonotonicClock, ScaledClock
 from rigconsole.config import ConsoleConfig, load_config
@@ -26,6 +31,9 @@ from rigconsole.hardware.registry import build_devices
 from rigconsole.rig import RigService
 from rigconsole.settings import Settings
 from rigconsole.storage.db import Database, EventLog
+from rigconsole.video.service import start_video
+from rigconsole.viz import proxy as viz_proxy
+from rigconsole.viz import start_viz
 
 log = logging.getLogger(__name__)
 STATE_STREAM_HZ = 30.0
@@ -60,9 +68,21 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
         rig = RigService(cfg, devices, MonotonicClock(), events)
         await asyncio.to_thread(rig.start)
         app.state.rig = rig
+        # the 3D view: viser on 127.0.0.1:viser_port, reached through /viz/ (viz/proxy.py)
+        viz = await asyncio.to_thread(
+            start_viz, rig, enabled=settings.viz, port=settings.viser_port
+        )
+        app.state.viz = viz
+        # stereo video over WebRTC (video/service.py); RIGCONSOLE_VIDEO=0 turns it off
+        video = await start_video(cfg, devices) if settings.video else None
+        app.state.video = rig.video = video
         try:
             yield
         finally:
+            if video is not None:
+                await video.close()
+            if viz is not None:
+                await asyncio.to_thread(viz.stop)  # type: ignore[attr-defined]
             await asyncio.to_thread(rig.close)
             events.close()
             db.close()
@@ -78,12 +98,27 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
     app.state.settings = settings
     app.state.config = cfg
     install_error_handlers(app)
-    for module in (state, robot, ptu, guard, events_routes):
+    plans_routes.install_plan_errors(app)  # planning refusals: reason code + details
+    app.include_router(plans_routes.router, prefix="/api")
+    for module in (state, robot, ptu, guard, events_routes, scans_routes, video_routes):
         app.include_router(module.router, prefix="/api")
+    app.state.viz = None
+    app.state.video = None
+    app.include_router(viz_proxy.router)
 
-    @app.get("/", response_class=HTMLResponse, include_in_schema=False)
-    def index() -> str:
+    app.include_router(ws_teleop.router)  # /ws/teleop, /api/console/config (operator page)
+
+    @app.get("/", response_class=FileResponse, include_in_schema=False)
+    def index() -> FileResponse:
+        """The operator console (frontend/operator.html; token in ?token= or a login field)."""
+        return FileResponse(FRONTEND_DIR / "operator.html", headers={"Cache-Control": "no-cache"})
+
+    @app.get("/state-view", response_class=HTMLResponse, include_in_schema=False)
+    def state_view() -> str:
         return _INDEX_HTML
+
+    # the page's ES modules, styles and the stub video module (no build step, no CDN)
+    app.mount("/static", StaticFiles(directory=FRONTEND_DIR), name="static")
 
     @app.websocket("/ws/state")
     async def ws_state(ws: WebSocket) -> None:

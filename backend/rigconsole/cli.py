@@ -39,6 +39,8 @@ def _serve(args: argparse.Namespace) -> int:
     print(f"  operator:   {base}/?token={settings.operator_token}", flush=True)
     print(f"  supervisor: {base}/?token={settings.supervisor_token}", flush=True)
     print(f"  API docs:   {base}/docs", flush=True)
+    if settings.viz:  # full-screen 3D view, read-only, through this port (viser: loopback only)
+        print(f"  3D view:    {base}/viz/?token={settings.supervisor_token}", flush=True)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
     return 0
 

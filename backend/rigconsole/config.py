@@ -15,8 +15,12 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from rigconsole.mapping.params import ScanConfig
+from rigconsole.operator_config import GamepadConfig, TeleopConfig
+
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
-DEFAULT_FILES = ("arm.toml", "rig.toml", "servo.toml", "guard.toml", "sim.toml")
+DEFAULT_FILES = ("arm.toml", "rig.toml", "servo.toml", "guard.toml", "sim.toml", "video.toml",
+                 "teleop.toml", "gamepad.toml", "scan.toml")
 
 Vec3 = tuple[float, float, float]
 NJOINTS = 5
@@ -229,6 +233,8 @@ class GuardConfig(_Frozen):
     away_tolerance_m: Annotated[float, Field(ge=0, le=0.01)] = 0.00001
     # after a stop, approaching again needs this much more clearance (no stop/go chatter)
     restart_hysteresis_m: Annotated[float, Field(ge=0, le=0.02)] = 0.003
+    # a step whose path clearance is within this of the current clearance counts as tangential
+    closing_tolerance_m: Annotated[float, Field(ge=0, le=0.01)] = 0.001
     # the slowest the slow-down band scales to (then the hard check decides)
     min_slow_scale: Annotated[float, Field(gt=0, le=1)] = 0.2
     # self-collision (gripper against base, PTU head, upper arm) keeps this instead of the base
@@ -291,6 +297,80 @@ class StorageConfig(_Frozen):
     db_path: str = "rigconsole.db"
 
 
+VideoPreset = Literal["640x480", "800x600", "1280x720"]
+VIDEO_PRESETS: dict[str, tuple[int, int]] = {
+    "640x480": (640, 480),
+    "800x600": (800, 600),
+    "1280x720": (1280, 720),
+}
+
+
+class IceServer(_Frozen):
+    """A STUN or TURN server for real networks (``stun:host:port``, ``turn:host:port``)."""
+
+    urls: list[str]
+    username: str = ""
+    credential: str = ""
+
+
+class VideoConfig(_Frozen):
+    """Stereo video over WebRTC (video/). See config/video.toml for why each value."""
+
+    codec: Literal["h264", "vp8"] = "h264"
+    # x264 preset: aiortc's stock encoder runs x264's slow default (WEBSTACK.md R3)
+    h264_preset: Literal["ultrafast", "superfast", "veryfast"] = "ultrafast"
+    rate_hz: Annotated[float, Field(ge=5, le=60)] = 30.0
+    default_preset: VideoPreset = "800x600"
+    # target bitrate per eye for each preset (H.264 encoded once and shared by all viewers)
+    bitrate_bps: dict[VideoPreset, Annotated[int, Field(ge=200_000, le=20_000_000)]] = {
+        "640x480": 1_500_000,
+        "800x600": 2_000_000,
+        "1280x720": 3_000_000,
+    }
+    keyframe_interval_s: Annotated[float, Field(gt=0, le=10)] = 2.0
+    # encode each eye once and send the same packets to every viewer (H.264 only)
+    fanout: bool = True
+    max_viewers: Annotated[int, Field(ge=1, le=32)] = 8
+    # frames a slow viewer may fall behind before it skips to the next keyframe
+    viewer_queue_frames: Annotated[int, Field(ge=2, le=120)] = 10
+    ice_servers: list[IceServer] = []
+    # aioice never offers 127.0.0.1; a browser on the console's own machine needs it
+    offer_loopback_candidate: bool = True
+    # simulated cameras: the world is ray cast at this width and scaled up, at most this often
+    sim_render_width_px: Annotated[int, Field(ge=32, le=640)] = 160
+    sim_render_max_rate_hz: Annotated[float, Field(gt=0, le=60)] = 10.0
+    # real cameras: ask for MJPG (USB 2 bandwidth for two cameras) and retry a lost one
+    camera_mjpg: bool = True
+    camera_reopen_period_s: Annotated[float, Field(gt=0, le=60)] = 1.0
+
+    @model_validator(mode="after")
+    def _every_preset_has_a_bitrate(self) -> VideoConfig:
+        missing = set(VIDEO_PRESETS) - set(self.bitrate_bps)
+        if missing:
+            raise ValueError(f"bitrate_bps needs every preset; missing {sorted(missing)}")
+        return self
+
+
+class PlanningConfig(_Frozen):
+    """Autonomous motion (planning/). The clearance a plan keeps is the guard's base margin
+    plus ``extra_clearance_m``, so the guard does not stop a plan it could follow."""
+
+    # clearance a planned path keeps beyond guard.base_margin_m (room for the guard's speed term)
+    extra_clearance_m: Annotated[float, Field(ge=0, le=0.1)] = 0.012
+    # edge checks: the largest distance any capsule point moves between two checked states
+    edge_resolution_m: Annotated[float, Field(gt=0.0005, le=0.02)] = 0.005
+    # RRT-Connect extension step, as the largest capsule-point travel (metres)
+    step_m: Annotated[float, Field(gt=0.01, le=1.0)] = 0.25
+    # planning gives up after this long (seconds), and reports what it tried
+    time_budget_s: Annotated[float, Field(gt=0, le=30)] = 2.0
+    max_nodes: Annotated[int, Field(ge=100, le=200_000)] = 20_000
+    shortcut_rounds: Annotated[int, Field(ge=0, le=1000)] = 60
+    # time parameterization: jerk limit = max_accel / jerk_time_s
+    jerk_time_s: Annotated[float, Field(gt=0, le=1.0)] = 0.05
+    # a plan may start only where the arm is: every joint within this of the plan's start
+    start_tolerance_rad: Annotated[float, Field(gt=0, le=0.1)] = 0.01
+
+
 class ConsoleConfig(_Frozen):
     arm: ArmConfig
     rig: RigConfig
@@ -298,6 +378,11 @@ class ConsoleConfig(_Frozen):
     guard: GuardConfig = GuardConfig()
     sim: SimConfig
     storage: StorageConfig = StorageConfig()
+    planning: PlanningConfig = PlanningConfig()
+    video: VideoConfig = VideoConfig()
+    teleop: TeleopConfig = TeleopConfig()
+    scan: ScanConfig = ScanConfig()  # config/scan.toml
+    gamepad: GamepadConfig  # config/gamepad.toml
 
     @model_validator(mode="after")
     def _guard_off_only_in_simulation(self) -> ConsoleConfig:

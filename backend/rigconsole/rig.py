@@ -18,13 +18,20 @@ from rigconsole.collision import CapsuleModel, WorldHolder, WorldSettings
 from rigconsole.config import ConsoleConfig
 from rigconsole.control.commands import Mode, ServoStatus
 from rigconsole.control.guard import CollisionGuard
+from rigconsole.control.lease import ControlLease
 from rigconsole.control.loop import LoopSnapshot, ServoLoop
 from rigconsole.errors import BadRequest, Conflict
 from rigconsole.hardware.errors import DeviceError
 from rigconsole.hardware.registry import Devices
 from rigconsole.kinematics.arm import ArmKinematics
+from rigconsole.mapping.scanner import ScanService
 from rigconsole.mapping.sensors import Calibration
+from rigconsole.planning.goals import Goal
+from rigconsole.planning.service import PlanService
 from rigconsole.storage.db import EventLog
+from rigconsole.storage.scans import ScanStore
+from rigconsole.video.figures import VideoFigures
+from rigconsole.viz.null import NullViz, PlanView
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +60,10 @@ class RigService:
         self.world = WorldHolder(WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m))
         self.guard = CollisionGuard(g, self.capsules, self.world, clock)
         self.guard.add_listener(lambda kind, msg, data: events.post(kind, msg, data=data))
+        # one operator connection commands at a time (control/lease.py; /ws/teleop)
+        self.lease = ControlLease(
+            cfg.teleop, clock, lambda kind, msg, data: events.post(kind, msg, data=data)
+        )
         self.loop = ServoLoop(cfg.arm, cfg.servo, devices.arm, self.kin, clock, guard=self.guard)
         self.loop.status_listeners.append(self._on_status)
         if devices.sim is not None:
@@ -68,19 +79,32 @@ class RigService:
         self._operation_error: str | None = None
         self._stop = threading.Event()
         self._poller = threading.Thread(target=self._poll, name="device-poller", daemon=True)
+        # scans (mapping/scanner.py) pace on the devices' clock: simulated time in simulation
+        scan_clock = devices.sim.clock if devices.sim is not None else clock
+        self.scanner = ScanService(self, ScanStore(events.db), scan_clock)
+        # the 3D view (viz/service.py) once the app starts it; a no-op while it is off
+        self.viz: PlanView = NullViz()
+        # autonomous motion (planning/service.py): plans on its own worker thread
+        self.plans = PlanService(self)
+        # stereo video (video/service.py) once the app starts it; None while it is off
+        self.video: VideoFigures | None = None
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:
         compile_s = self.world.warmup()  # numba kernels compiled before the first tick
         log.info("collision kernels ready in %.2f s", compile_s)
+        self.plans.start()  # the planner's kernels compile on its worker thread
         self._connect_ptu()
         self._connect_ranges()
         self.loop.start()
         self._poller.start()
+        self.scanner.load_map()  # the stored active map feeds the guard after a restart
         self.events.record("startup", "rigconsole started", data={"simulated": self.simulated})
 
     def close(self) -> None:
         self._stop.set()
+        self.scanner.close()
+        self.plans.close()
         self.loop.stop()
         if self._poller.is_alive():
             self._poller.join(timeout=2.0)
@@ -208,10 +232,15 @@ class RigService:
         if not arm.homed:
             raise Conflict("the arm is not homed: POST /api/robot/home first")
 
+    def _require_no_scan(self) -> None:
+        if self.scanner.active is not None:
+            raise Conflict(f"scan {self.scanner.active} is running: the arm is held still")
+
     def jog(
         self, mode: Mode, velocity: tuple[float, float, float, float, float], duration_s: float
     ) -> float:
         self._require_ready()
+        self._require_no_scan()
         if duration_s > self.cfg.servo.max_jog_duration_s:
             raise BadRequest(
                 f"duration_s is at most {self.cfg.servo.max_jog_duration_s}", field="duration_s"
@@ -219,19 +248,24 @@ class RigService:
         cmd = self.loop.command_velocity(mode, velocity, hold_s=duration_s, source="api")
         return cmd.expires_at_s
 
-    def goto(self, q_goal_rad: np.ndarray[Any, Any], label: str, role: str) -> None:
+    def goto(self, q_goal_rad: np.ndarray[Any, Any], label: str, role: str) -> dict[str, Any]:
+        """Plan, then execute (planning/service.py): a collision-free path, under the guard.
+        ``label`` names a pose when the goal is one. Returns the plan's summary."""
         self._require_ready()
+        self._require_no_scan()
         try:
             self.kin.check_limits(q_goal_rad)
         except ValueError as exc:
             raise BadRequest(str(exc), field="q_rad") from exc
-        self.loop.command_goto(q_goal_rad, source="api", label=label)
+        goal = Goal(pose=label) if label else Goal(q_rad=tuple(float(v) for v in q_goal_rad))
+        plan = self.plans.goto(goal, role)
         self.events.record(
             "goto",
-            f"goto {label or 'joint goal'}",
+            f"goto {label or 'joint goal'} (plan {plan['id']})",
             role=role,
-            data={"q_goal_rad": [float(v) for v in q_goal_rad]},
+            data={"q_goal_rad": [float(v) for v in q_goal_rad], "plan_id": plan["id"]},
         )
+        return plan
 
     def set_override(self, active: bool, role: str) -> None:
         if active:

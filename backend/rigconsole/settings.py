@@ -30,6 +30,10 @@ class Settings(BaseSettings):
     db_path: str | None = None
     # override sim.time_scale from config
     time_scale: float | None = Field(None, gt=0, le=1000)
+    # stereo video over WebRTC (RIGCONSOLE_VIDEO=0 turns it off: no cameras, no encoding)
+    video: bool = True
+    # the live 3D view at /viz/ (RIGCONSOLE_VIZ=0 turns it off; viser binds 127.0.0.1 only)
+    viz: bool = True
 
     @model_validator(mode="after")
     def _tokens(self) -> Settings:

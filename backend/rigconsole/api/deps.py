@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Query, Request, status
+from fastapi import Depends, Header, HTTPException, Query, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from rigconsole.api.auth import Role, TokenAuth
@@ -43,12 +43,30 @@ def caller_role(
     return role
 
 
-def operator_role(role: Annotated[Role, Depends(caller_role)]) -> Role:
+def any_operator(role: Annotated[Role, Depends(caller_role)]) -> Role:
+    """An operator token, whoever holds the control lease (for stop: anyone may stop)."""
     if role is not Role.OPERATOR:
         raise HTTPException(status.HTTP_403_FORBIDDEN, f"{role} tokens are read-only")
+    return role
+
+
+def operator_role(
+    request: Request,
+    role: Annotated[Role, Depends(any_operator)],
+    client_id: Annotated[
+        str | None,
+        Header(alias="X-Client-Id", description="the /ws/teleop connection id of the page"),
+    ] = None,
+) -> Role:
+    """An operator token that may command now: 409 naming the holder when another connection
+    holds the control lease (control/lease.py). With no holder, REST operators may command."""
+    lease = getattr(request.app.state.rig, "lease", None)
+    if lease is not None:
+        lease.check(client_id)
     return role
 
 
 RigDep = Annotated[RigService, Depends(get_rig)]
 ReaderDep = Annotated[Role, Depends(caller_role)]
 OperatorDep = Annotated[Role, Depends(operator_role)]
+AnyOperatorDep = Annotated[Role, Depends(any_operator)]

@@ -78,6 +78,8 @@ class JogAccepted(Accepted):
 class GotoAccepted(Accepted):
     q_goal_rad: list[float]
     label: str
+    plan_id: int | None = Field(None, description="the plan being executed (GET /api/plans/{id})")
+    duration_s: float | None = Field(None, description="the plan's duration at the set speed, s")
 
 
 class PtuState(BaseModel):

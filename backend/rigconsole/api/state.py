@@ -75,6 +75,10 @@ def build_state(rig: RigService) -> dict[str, Any]:
             "fault": rig.range_reading.fault,
         },
         "guard": guard_state(rig),
+        "scan": rig.scanner.state(),  # the running (or last) scan, or null
+        "lease": rig.lease.describe(),  # who holds control (control/lease.py)
+        "plan": rig.plans.state(),  # the running (or last) plan and its progress, or null
+        "video": rig.video.stats() if rig.video is not None else None,  # video/service.py
         "loop": {
             "rate_hz": rig.cfg.servo.rate_hz,
             "tick": snap.tick,

@@ -22,4 +22,35 @@ def _guard(*, quick: bool = False) -> Iterator[dict[str, Any]]:
     return run(quick=quick)
 
 
-BENCHES: dict[str, Bench] = {"kinematics": _kinematics, "guard": _guard}
+def _scan(*, quick: bool = False) -> Iterator[dict[str, Any]]:
+    from rigconsole.bench.scan import run
+
+    return run(quick=quick)
+
+
+def _viz(*, quick: bool = False) -> Iterator[dict[str, Any]]:
+    from rigconsole.bench.viz import run
+
+    return run(quick=quick)
+
+
+BENCHES: dict[str, Bench] = {"kinematics": _kinematics, "guard": _guard, "scan": _scan}
+BENCHES["viz"] = _viz
+
+
+def _video(*, quick: bool = False) -> Iterator[dict[str, Any]]:
+    from rigconsole.bench.video import run
+
+    return run(quick=quick)
+
+
+BENCHES["video"] = _video
+
+
+def _teleop(*, quick: bool = False) -> Iterator[dict[str, Any]]:
+    from rigconsole.bench.teleop import run
+
+    return run(quick=quick)
+
+
+BENCHES["teleop"] = _teleop

@@ -22,6 +22,7 @@ class ServoStatus(StrEnum):
     IDLE = "idle"  # no command; holding
     MOVING = "moving"  # following a velocity command
     GOTO = "goto"  # moving to a joint goal
+    PLAN = "plan"  # following a planned trajectory
     STOPPING = "stopping"  # decelerating after a stop request
     STALE = "stale"  # the last command timed out (watchdog): decelerating / holding
     AT_LIMIT = "at_limit"  # a joint limit holds the motion back
@@ -69,9 +70,33 @@ class GotoCommand:
 
 
 @dataclass(frozen=True)
+class TrajectoryCommand:
+    """Follow a planned trajectory: ``q_rad`` (K, 5) sampled every servo period (planning/).
+
+    The servo follows the samples in order, at most one sample ahead of where the setpoint is,
+    so when the guard slows the arm it stays on the planned path and arrives later.
+    """
+
+    q_rad: F64
+    issued_at_s: float
+    source: str = "plan"
+    plan_id: int = 0
+
+    def __post_init__(self) -> None:
+        q = np.asarray(self.q_rad)
+        if q.ndim != 2 or q.shape[1] != 5 or q.shape[0] < 1 or not np.all(np.isfinite(q)):
+            raise ValueError("q_rad needs (K, 5) finite values")
+
+    @property
+    def q_goal_rad(self) -> F64:
+        goal: F64 = np.asarray(self.q_rad[-1], dtype=np.float64)
+        return goal
+
+
+@dataclass(frozen=True)
 class StopCommand:
     issued_at_s: float
     source: str = "api"
 
 
-Command = VelocityCommand | GotoCommand | StopCommand
+Command = VelocityCommand | GotoCommand | TrajectoryCommand | StopCommand

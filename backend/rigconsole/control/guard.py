@@ -288,7 +288,6 @@ class CollisionGuard:
         check = self.check_path(state.q_rad, proposal, p)
         c_now = self._mem.clearance_m
         stop_ref = self._mem.stop_ref_m
-        was_stopped = stop_ref is not None
         # after a stop, closing in on the stop's clearance needs a little extra room (no
         # stop/go chatter); tangential moves (within closing_tolerance_m of it) need none
         closing = (

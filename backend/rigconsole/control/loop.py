@@ -22,6 +22,7 @@ from rigconsole.control.commands import (
     Mode,
     ServoStatus,
     StopCommand,
+    TrajectoryCommand,
     VelocityCommand,
 )
 from rigconsole.control.servo import Guard, ServoParams, ServoState, servo_step
@@ -138,6 +139,16 @@ class ServoLoop:
         q = np.asarray(q_goal_rad, dtype=np.float64)
         with self._lock:
             self._command = GotoCommand(q, self.clock.now(), source, label)
+
+    def command_trajectory(
+        self, q_rad: F64, *, plan_id: int = 0, source: str = "plan"
+    ) -> TrajectoryCommand:
+        """Follow a planned trajectory (K, 5) sampled every servo period."""
+        cmd = TrajectoryCommand(np.asarray(q_rad, dtype=np.float64), self.clock.now(), source,
+                                plan_id)  # fmt: skip
+        with self._lock:
+            self._command = cmd
+        return cmd
 
     def command_stop(self, source: str = "api") -> None:
         with self._lock:

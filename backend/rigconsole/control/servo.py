@@ -25,6 +25,7 @@ from rigconsole.control.commands import (
     Mode,
     ServoStatus,
     StopCommand,
+    TrajectoryCommand,
 )
 from rigconsole.hardware.protocols import F64
 from rigconsole.kinematics.arm import ArmKinematics
@@ -95,6 +96,8 @@ def desired_velocity(
         return zero, ServoStatus.STOPPING
     if isinstance(command, GotoCommand):
         return _goto_velocity(command.q_goal_rad, q_rad, speed_fraction, p), ServoStatus.GOTO
+    if isinstance(command, TrajectoryCommand):
+        return _trajectory_velocity(command, q_rad, now_s, p), ServoStatus.PLAN
     if now_s > command.expires_at_s:
         status = ServoStatus.STALE if command.source == "teleop" else ServoStatus.IDLE
         return zero, status
@@ -148,6 +151,28 @@ def _goto_velocity(q_goal: F64, q_rad: F64, speed_fraction: float, p: ServoParam
     return v * min(1.0, scale)
 
 
+def trajectory_index(command: TrajectoryCommand, q_rad: F64, now_s: float, dt_s: float) -> int:
+    """The sample nearest the setpoint, among those the schedule has reached (the latest on a
+    tie, so a path that passes the same configuration twice moves on)."""
+    samples = command.q_rad
+    due = int((now_s - command.issued_at_s) / dt_s) + 2
+    window = samples[: max(1, min(len(samples), due))]
+    d = np.max(np.abs(window - q_rad), axis=1)
+    return int(len(window) - 1 - np.argmin(d[::-1]))
+
+
+def _trajectory_velocity(
+    command: TrajectoryCommand, q_rad: F64, now_s: float, p: ServoParams
+) -> F64:
+    """Aim at the sample after the nearest one: on schedule this reproduces the planned
+    trajectory tick by tick; slowed (by the guard) it resumes along the path, never across."""
+    k = trajectory_index(command, q_rad, now_s, p.dt_s)
+    target = np.asarray(command.q_rad[min(k + 1, len(command.q_rad) - 1)], dtype=np.float64)
+    v: F64 = (target - q_rad) / p.dt_s
+    ratio = float(np.max(np.abs(v) / p.v_max_rad_s))
+    return v / ratio if ratio > 1.0 else v
+
+
 def limit_velocity(qd_desired: F64, state: ServoState, p: ServoParams) -> tuple[F64, bool]:
     """Apply joint-limit braking and the acceleration limit. Returns (qd_next, at_limit)."""
     q, qd = state.q_rad, state.qd_rad_s
@@ -192,7 +217,7 @@ def servo_step(
     if at_limit and status in (ServoStatus.MOVING, ServoStatus.IK_LIMIT):
         status = ServoStatus.AT_LIMIT
     done = False
-    if isinstance(command, GotoCommand):
+    if isinstance(command, GotoCommand | TrajectoryCommand):
         err = np.max(np.abs(np.asarray(command.q_goal_rad) - q_next))
         if err < p.goto_tolerance_rad and np.max(np.abs(qd_next)) < 0.05:
             q_next, qd_next = np.asarray(command.q_goal_rad, dtype=np.float64).copy(), qd_next * 0

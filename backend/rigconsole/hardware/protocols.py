@@ -113,3 +113,28 @@ class RangeSensorPair(Protocol):
     def stop(self) -> None: ...
 
     def close(self) -> None: ...
+
+
+class StereoCamera(Protocol):
+    """The two cameras on the PTU head (hardware/cameras.py, sim/cameras.py)."""
+
+    def read(self, width_px: int, height_px: int) -> StereoFrame:
+        """The newest left/right pair at this size (BGR uint8 (H, W, 3) each), sharing one
+        capture time; a "no signal" pair while a camera is lost. Blocks at most one frame."""
+        ...
+
+    def close(self) -> None: ...
+
+
+class StereoFrame:
+    """A left/right image pair that shares one capture time (wall clock, ``time.time()``)."""
+
+    __slots__ = ("left", "right", "signal", "t_capture_s")
+
+    def __init__(
+        self, left: NDArray[np.uint8], right: NDArray[np.uint8], t_capture_s: float, signal: bool
+    ) -> None:
+        self.left = left
+        self.right = right
+        self.t_capture_s = t_capture_s
+        self.signal = signal  # False: a "no signal" placeholder while a camera is lost

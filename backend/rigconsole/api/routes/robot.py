@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from fastapi import APIRouter, status
 
-from rigconsole.api.deps import OperatorDep, RigDep
+from rigconsole.api.deps import AnyOperatorDep, OperatorDep, RigDep
 from rigconsole.api.schemas import (
     Accepted,
     GotoAccepted,
@@ -44,8 +44,9 @@ def jog(body: JogRequest, rig: RigDep, _role: OperatorDep) -> JogAccepted:
 
 
 @router.post("/stop", response_model=Accepted)
-def stop(rig: RigDep, role: OperatorDep) -> Accepted:
-    """Decelerate to a stop at the configured deceleration and hold."""
+def stop(rig: RigDep, role: AnyOperatorDep) -> Accepted:
+    """Decelerate to a stop at the configured deceleration and hold. Any operator may stop,
+    whoever holds the control lease."""
     rig.stop(role.value)
     return Accepted(detail="stopping")
 
@@ -70,7 +71,9 @@ def gripper(body: GripperRequest, rig: RigDep, _role: OperatorDep) -> Accepted:
 
 @router.post("/goto", status_code=status.HTTP_202_ACCEPTED, response_model=GotoAccepted)
 def goto(body: GotoRequest, rig: RigDep, role: OperatorDep) -> GotoAccepted:
-    """Move to a named pose or a joint goal (a straight joint-space move under the limits)."""
+    """Move to a named pose or a joint goal: plan a collision-free path, then execute it
+    under the guard (as POST /api/plans + /execute). 422 if the goal is out of limits, in
+    collision or unreachable in the planning budget; 409 if the arm starts too close."""
     if (body.pose is None) == (body.q_rad is None):
         raise BadRequest("give exactly one of pose or q_rad", field="pose")
     if body.pose is not None:
@@ -83,8 +86,9 @@ def goto(body: GotoRequest, rig: RigDep, role: OperatorDep) -> GotoAccepted:
     else:
         assert body.q_rad is not None
         q, label = np.array(body.q_rad), ""
-    rig.goto(q, label, role.value)
-    return GotoAccepted(q_goal_rad=[float(v) for v in q], label=label)
+    plan = rig.goto(q, label, role.value)
+    return GotoAccepted(q_goal_rad=[float(v) for v in q], label=label, plan_id=plan["id"],
+                        duration_s=plan["duration_s"], detail=f"executing plan {plan['id']}")
 
 
 @router.put("/speed", response_model=Accepted)
