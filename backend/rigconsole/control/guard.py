@@ -51,6 +51,7 @@ import numpy as np
 
 from rigconsole.clock import Clock
 from rigconsole.collision import CapsuleModel, CollisionWorld, WorldHolder
+from rigconsole.collision.self_fast import self_clearance_batch
 from rigconsole.config import GuardConfig
 from rigconsole.control.servo import ServoParams, ServoState, propose
 from rigconsole.hardware.protocols import F64
@@ -151,6 +152,14 @@ class CollisionGuard:
         self._mem = _Memory()
         self._mask = capsules.world_mask
         self._radius = capsules.radius_m
+        # a path clear of the world by this much is clear for every decision below
+        self._fast_clear_m = (
+            cfg.base_margin_m
+            + cfg.sweep_resolution_m / 2
+            + cfg.restart_hysteresis_m
+            + cfg.slow_down_m
+            + 0.001
+        )
 
     # ---- override -------------------------------------------------------------------------
     def set_override(self, active: bool, by: str) -> None:
@@ -195,7 +204,13 @@ class CollisionGuard:
 
     # ---- the check ------------------------------------------------------------------------
     def check_path(self, q_now: F64, nxt: ServoState, p: ServoParams) -> PathCheck:
-        """Sample the step q_now -> q_next and the braking path q_next -> q_stop."""
+        """Sample the step q_now -> q_next and the braking path q_next -> q_stop.
+
+        Fast path: when one batched yes/no query shows every sample clear of the world by
+        more than any decision here could need (``_fast_clear_m``), only q_next gets the exact
+        query (for the report); the path minimum is then reported as q_next's value, which is
+        safe because no decision distinguishes values above that bound.
+        """
         qd = nxt.qd_rad_s
         t_stop = float(np.max(np.abs(qd) / p.a_max_rad_s2))
         # the arm trails its setpoint by latency_s, then brakes: both lie along qd
@@ -221,7 +236,11 @@ class CollisionGuard:
         best = _Best()
         at_next = math.inf
         shift = self.cfg.base_margin_m - self.cfg.self_margin_m
-        for i in range(len(samples)):
+        far = bool(
+            np.all(world.clear_batch(sp0, sp1, self._radius, self._fast_clear_m, self._mask))
+        )
+        exact = [n_step - 1] if far else range(len(samples))
+        for i in exact:
             res_i = world.clearance(sp0[i], sp1[i], self._radius, self._mask)
             if res_i.clearance_m < best.c:
                 pt = None if res_i.point_m is None else _tuple3(res_i.point_m)
@@ -237,7 +256,7 @@ class CollisionGuard:
                 at_next = res_i.clearance_m
         world_min, world_next = best.c, at_next
         # self-collision keeps self_margin_m instead of base_margin_m: shift it onto one scale
-        self_c, pair = self.capsules.self_clearance(sp0, sp1)
+        self_c, pair = self_clearance_batch(sp0, sp1, self._radius, self.capsules.self_pairs)
         k = int(np.argmin(self_c))
         if self_c[k] + shift < best.c:
             a, b = self.capsules.self_pairs[int(pair[k])]

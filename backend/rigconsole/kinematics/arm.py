@@ -85,9 +85,11 @@ class ArmKinematics:
         T = self.frames(q_rad)
         p_tcp = T[-1, :3, 3]
         J = np.zeros((5, self.n))
-        for i in range(self.n):
-            z = T[i, :3, 2]
-            J[:3, i] = np.cross(z, p_tcp - T[i, :3, 3])
+        z = T[: self.n, :3, 2]  # joint i turns about z of frame i - 1
+        r = p_tcp - T[: self.n, :3, 3]
+        J[0] = z[:, 1] * r[:, 2] - z[:, 2] * r[:, 1]
+        J[1] = z[:, 2] * r[:, 0] - z[:, 0] * r[:, 2]
+        J[2] = z[:, 0] * r[:, 1] - z[:, 1] * r[:, 0]
         J[3, 1:4] = -1.0
         J[4, 4] = 1.0
         return J
