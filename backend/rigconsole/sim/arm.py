@@ -17,6 +17,7 @@ from rigconsole.hardware.errors import NotReady
 from rigconsole.hardware.protocols import F64
 
 _MAX_SUBSTEP_S = 0.002
+_MAX_SUBSTEPS = 25
 
 
 class SimArm:
@@ -135,8 +136,10 @@ class SimArm:
         at_rest = not np.any(self._qd) and np.array_equal(self._q, self._target)
         if at_rest and self._gripper_m == self._gripper_target_m:
             return
+        # at most _MAX_SUBSTEPS per call: a fast simulated clock must not starve the caller
+        step_s = max(_MAX_SUBSTEP_S, remaining / _MAX_SUBSTEPS)
         while remaining > 1e-12:
-            dt = min(_MAX_SUBSTEP_S, remaining)
+            dt = min(step_s, remaining)
             remaining -= dt
             self._substep(dt)
 
