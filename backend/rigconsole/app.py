@@ -130,7 +130,8 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
         await ws.accept()
         try:
             while True:
-                await ws.send_json(build_state(app.state.rig))
+                # a worker thread: device locks (the sim arm's integration) never stall the loop
+                await ws.send_json(await asyncio.to_thread(build_state, app.state.rig))
                 await asyncio.sleep(1.0 / STATE_STREAM_HZ)
         except (WebSocketDisconnect, RuntimeError):
             return

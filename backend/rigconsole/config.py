@@ -19,8 +19,17 @@ from rigconsole.mapping.params import ScanConfig
 from rigconsole.operator_config import GamepadConfig, TeleopConfig
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
-DEFAULT_FILES = ("arm.toml", "rig.toml", "servo.toml", "guard.toml", "sim.toml", "video.toml",
-                 "teleop.toml", "gamepad.toml", "scan.toml")
+DEFAULT_FILES = (
+    "arm.toml",
+    "rig.toml",
+    "servo.toml",
+    "guard.toml",
+    "sim.toml",
+    "video.toml",
+    "teleop.toml",
+    "gamepad.toml",
+    "scan.toml",
+)
 
 Vec3 = tuple[float, float, float]
 NJOINTS = 5
@@ -337,7 +346,7 @@ class VideoConfig(_Frozen):
     # aioice never offers 127.0.0.1; a browser on the console's own machine needs it
     offer_loopback_candidate: bool = True
     # simulated cameras: the world is ray cast at this width and scaled up, at most this often
-    sim_render_width_px: Annotated[int, Field(ge=32, le=640)] = 160
+    sim_render_width_px: Annotated[int, Field(ge=32, le=640)] = 128
     sim_render_max_rate_hz: Annotated[float, Field(gt=0, le=60)] = 10.0
     # real cameras: ask for MJPG (USB 2 bandwidth for two cameras) and retry a lost one
     camera_mjpg: bool = True
@@ -360,7 +369,7 @@ class PlanningConfig(_Frozen):
     # edge checks: the largest distance any capsule point moves between two checked states
     edge_resolution_m: Annotated[float, Field(gt=0.0005, le=0.02)] = 0.005
     # RRT-Connect extension step, as the largest capsule-point travel (metres)
-    step_m: Annotated[float, Field(gt=0.01, le=1.0)] = 0.25
+    step_m: Annotated[float, Field(gt=0.01, le=1.0)] = 0.4
     # planning gives up after this long (seconds), and reports what it tried
     time_budget_s: Annotated[float, Field(gt=0, le=30)] = 2.0
     max_nodes: Annotated[int, Field(ge=100, le=200_000)] = 20_000

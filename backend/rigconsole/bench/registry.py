@@ -38,6 +38,15 @@ BENCHES: dict[str, Bench] = {"kinematics": _kinematics, "guard": _guard, "scan":
 BENCHES["viz"] = _viz
 
 
+def _plan(*, quick: bool = False) -> Iterator[dict[str, Any]]:
+    from rigconsole.bench.plan import run
+
+    return run(quick=quick)
+
+
+BENCHES["plan"] = _plan
+
+
 def _video(*, quick: bool = False) -> Iterator[dict[str, Any]]:
     from rigconsole.bench.video import run
 

@@ -1,0 +1,239 @@
+"""``rigconsole bench teleop``: command latency through /ws/teleop on loopback.
+
+A WebSocket client (websockets, sync) sends joint commands at 60 Hz to a console on
+127.0.0.1 running the simulated rig with its 100 Hz servo loop. A loop hook stamps the first
+tick whose command carries each sequence number; latency = that tick - the send time (one
+process, one perf_counter). Then the stop latency: at full speed the commands stop and the
+watchdog (servo.command_timeout_s) plus the deceleration bring the setpoint to rest
+(``stop_ms``); and with the deadman released instead (``release_stop_ms``). Medians quoted; the
+machine is shared and noisy.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import secrets
+import socket
+import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import uvicorn
+
+from rigconsole.app import create_app
+from rigconsole.control.loop import LoopSnapshot
+from rigconsole.settings import Settings
+
+COMMAND_HZ = 60.0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def _server(settings: Settings) -> Iterator[tuple[str, Any]]:
+    app = create_app(settings)
+    config = uvicorn.Config(app, host="127.0.0.1", port=settings.port, log_level="warning")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while not server.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            raise RuntimeError("console did not start")
+        time.sleep(0.05)
+    try:
+        yield f"127.0.0.1:{settings.port}", app
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15)
+
+
+class _Stamps:
+    """Loop-thread hook: when each command seq first reaches a tick, and when the arm rests."""
+
+    def __init__(self) -> None:
+        self.first_tick_s: dict[int, float] = {}
+        self.rest_after_s: float | None = None
+        self.watch_rest = False
+
+    def __call__(self, snap: LoopSnapshot) -> None:
+        now = time.perf_counter()
+        seq = snap.command_seq
+        if seq is not None and seq not in self.first_tick_s:
+            self.first_tick_s[seq] = now
+        if self.watch_rest and self.rest_after_s is None and not np.any(snap.setpoint_qd_rad_s):
+            self.rest_after_s = now
+
+
+class _Client:
+    def __init__(self, url: str) -> None:
+        from websockets.sync.client import connect
+
+        self.ws = connect(url, max_size=2**22)
+        self.welcome = json.loads(self.ws.recv())
+        self.seq = 0
+        self.sent_s: dict[int, float] = {}
+        self.rtts_ms: list[float] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        with contextlib.suppress(Exception):
+            for raw in self.ws:
+                msg = json.loads(raw)
+                if msg["type"] == "pong":
+                    self.rtts_ms.append(time.perf_counter() * 1000 - msg["t_client_ms"])
+
+    def send(self, kind: str, **fields: Any) -> int:
+        self.seq += 1
+        t = time.perf_counter()
+        msg = {"v": 1, "type": kind, "seq": self.seq, "t_client_ms": t * 1000, **fields}
+        self.sent_s[self.seq] = t
+        self.ws.send(json.dumps(msg))
+        return self.seq
+
+    def command(self, axes: list[float], deadman: bool = True) -> int:
+        return self.send("command", deadman=deadman, mode="joint", axes=axes)
+
+    def close(self) -> None:
+        self.ws.close()
+
+
+def _stream(client: _Client, duration_s: float, axes_at: Any) -> list[int]:
+    period = 1.0 / COMMAND_HZ
+    t0 = time.perf_counter()
+    next_t = t0
+    seqs = []
+    while (now := time.perf_counter()) - t0 < duration_s:
+        seqs.append(client.command(axes_at(now - t0)))
+        if len(seqs) % 6 == 0:
+            client.send("ping")
+        next_t += period
+        time.sleep(max(0.0, next_t - time.perf_counter()))
+    return seqs
+
+
+def _pct(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else math.nan
+
+
+def _home(rig: Any) -> None:
+    """Initialize and home in-process (the REST routes do the same)."""
+    for step in ("initialize", "home"):
+        getattr(rig, step)("operator")
+        deadline = time.monotonic() + 60
+        while rig.operation is not None or rig.devices.arm.busy is not None:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"{step} did not finish")
+            time.sleep(0.05)
+    if not rig.devices.arm.homed:
+        raise RuntimeError("the arm did not home")
+
+
+def _stop_trial(client: _Client, stamps: _Stamps, sign: float, *, release: bool) -> float:
+    _stream(client, 0.5, lambda _t: [sign, 0, 0, 0, 0])  # full speed on the base
+    stamps.rest_after_s, stamps.watch_rest = None, True
+    if release:
+        client.command([0, 0, 0, 0, 0], deadman=False)
+    t_last = client.sent_s[client.seq]
+    deadline = time.perf_counter() + 2.0
+    while stamps.rest_after_s is None and time.perf_counter() < deadline:
+        time.sleep(0.002)
+    stamps.watch_rest = False
+    rest = stamps.rest_after_s
+    time.sleep(0.2)
+    return math.nan if rest is None else (rest - t_last) * 1000
+
+
+def _settings() -> Settings:
+    tmp = Path(tempfile.mkdtemp(prefix="rigconsole-bench-"))
+    return Settings(
+        operator_token=secrets.token_urlsafe(18),
+        supervisor_token=secrets.token_urlsafe(18),
+        port=_free_port(),
+        viser_port=0,
+        db_path=str(tmp / "events.db"),
+        time_scale=5.0,  # real-ish time for the arm; homing then takes 4 s
+        video=False,
+        viz=False,
+    )
+
+
+def _prepare(rig: Any) -> None:
+    """Homed, full speed, and a scanned map far away (a wall 2 m off): the guard stays on,
+    and with a map it allows full speed (without one it caps at no_map_speed_fraction)."""
+    _home(rig)
+    ys, zs = np.meshgrid(np.linspace(-2, 2, 41), np.linspace(0, 1.5, 16))
+    wall_m = np.column_stack([np.full(ys.size, 2.0), ys.ravel(), zs.ravel()])
+    rig.world.rebuild(wall_m, map_id="bench-far-wall")
+    rig.loop.set_speed_level(len(rig.cfg.servo.speed_levels) - 1)
+
+
+def _latency(client: _Client, stamps: _Stamps, rig: Any, duration_s: float) -> dict[str, Any]:
+    seqs = _stream(client, duration_s, lambda t: [0.5 if (t % 2.0) < 1.0 else -0.5, 0, 0, 0, 0])
+    time.sleep(0.2)
+    lat = [
+        (stamps.first_tick_s[s] - client.sent_s[s]) * 1000 for s in seqs if s in stamps.first_tick_s
+    ]
+    loop_stats = rig.loop.stats.summary()
+    return {
+        "phase": "latency",
+        "commands": len(seqs),
+        "reached_a_tick": len(lat),  # the rest were superseded within one tick
+        "command_hz": COMMAND_HZ,
+        "loop_hz": rig.cfg.servo.rate_hz,
+        "latency_ms_p50": _pct(lat, 50),
+        "latency_ms_p99": _pct(lat, 99),
+        "latency_ms_max": max(lat) if lat else math.nan,
+        "ws_rtt_ms_p50": _pct(client.rtts_ms, 50),
+        "ws_rtt_ms_p99": _pct(client.rtts_ms, 99),
+        "loop_period_ms_p50": loop_stats["period_ms_p50"],
+        "loop_period_ms_p99": loop_stats["period_ms_p99"],
+    }
+
+
+def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
+    settings = _settings()
+    with _server(settings) as (host, app):
+        rig = app.state.rig
+        _prepare(rig)
+        stamps = _Stamps()
+        rig.loop.hooks.append(stamps)
+        client = _Client(f"ws://{host}/ws/teleop?token={settings.operator_token}&label=bench")
+        try:
+            row = _latency(client, stamps, rig, 3.0 if quick else 10.0)
+            yield row
+            trials = 3 if quick else 7
+            stops = [_stop_trial(client, stamps, (-1) ** i, release=False) for i in range(trials)]
+            yield {"phase": "watchdog_stop", "stop_ms": stops}
+            releases = [_stop_trial(client, stamps, (-1) ** i, release=True) for i in range(trials)]
+            yield {"phase": "release_stop", "release_stop_ms": releases}
+        finally:
+            client.close()
+            rig.loop.hooks.remove(stamps)
+        timeout_ms = float(rig.cfg.servo.command_timeout_s * 1000)
+    p50 = row["latency_ms_p50"]
+    yield {
+        "bench": "teleop",
+        "latency_ms_p50": p50,
+        "latency_ms_p99": row["latency_ms_p99"],
+        "stop_ms": _pct(stops, 50),
+        "stop_ms_max": max(stops),
+        "release_stop_ms": _pct(releases, 50),
+        "watchdog_timeout_ms": timeout_ms,
+        # ratios within this run: latency against one loop period and against a WS round trip
+        "latency_p50_over_loop_period": p50 / row["loop_period_ms_p50"],
+        "latency_p50_over_ws_rtt_p50": p50 / row["ws_rtt_ms_p50"],
+        "stop_over_release_stop": _pct(stops, 50) / _pct(releases, 50),
+        "quick": quick,
+    }

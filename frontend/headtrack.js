@@ -1,0 +1,74 @@
+// Head tracking -> PTU target: the WebXR viewer pose in a headset, DeviceOrientation on a phone
+// or tablet. "Reset heading" takes the current head yaw as looking along the arm. The target is
+// clamped to the PTU limits; the caller rate-limits and the server applies a deadband too.
+const wrap = (a) => Math.atan2(Math.sin(a), Math.cos(a));
+
+export class HeadTracker {
+  constructor() {
+    this.on = false;
+    this.yaw = null;   // raw head yaw / pitch (rad)
+    this.pitch = null;
+    this.yaw0 = 0;
+    this.source = null;
+    this.xrSession = null;
+    this.onOrientation = (ev) => {
+      if (ev.alpha === null || ev.beta === null) return;
+      this.yaw = (ev.alpha * Math.PI) / 180;
+      this.pitch = ((ev.beta - 90) * Math.PI) / 180; // phone held upright = level
+    };
+  }
+
+  async available() {
+    if (navigator.xr && (await navigator.xr.isSessionSupported("immersive-vr").catch(() => false))) return "webxr";
+    if ("DeviceOrientationEvent" in window && (window.matchMedia?.("(pointer: coarse)").matches)) return "deviceorientation";
+    return null;
+  }
+
+  async start() {
+    const kind = await this.available();
+    if (kind === null) throw new Error("no head orientation here: hold RB and use the right stick");
+    if (kind === "webxr") await this.startXr();
+    else {
+      if (typeof DeviceOrientationEvent.requestPermission === "function") await DeviceOrientationEvent.requestPermission();
+      window.addEventListener("deviceorientation", this.onOrientation);
+    }
+    this.source = kind;
+    this.on = true;
+    this.needsReset = true;
+  }
+
+  async startXr() {
+    const session = await navigator.xr.requestSession("immersive-vr");
+    const space = await session.requestReferenceSpace("local");
+    this.xrSession = session;
+    const frame = (t, xrFrame) => {
+      const pose = xrFrame.getViewerPose(space);
+      if (pose) {
+        const { x, y, z, w } = pose.transform.orientation; // WebXR: -z forward, +y up
+        this.yaw = Math.atan2(2 * (w * y + x * z), 1 - 2 * (x * x + y * y));
+        this.pitch = Math.asin(Math.max(-1, Math.min(1, 2 * (w * x - y * z))));
+      }
+      session.requestAnimationFrame(frame);
+    };
+    session.requestAnimationFrame(frame);
+    session.addEventListener("end", () => this.stop());
+  }
+
+  stop() {
+    window.removeEventListener("deviceorientation", this.onOrientation);
+    if (this.xrSession) { const s = this.xrSession; this.xrSession = null; s.end().catch(() => {}); }
+    this.on = false;
+    this.yaw = this.pitch = null;
+  }
+
+  reset() { if (this.yaw !== null) this.yaw0 = this.yaw; this.needsReset = false; }
+
+  // -> [pan_rad, tilt_rad] within the limits, or null when there is no reading yet
+  target(limits) {
+    if (!this.on || this.yaw === null) return null;
+    if (this.needsReset) this.reset();
+    const pan = Math.max(limits.pan_min, Math.min(limits.pan_max, wrap(this.yaw - this.yaw0)));
+    const tilt = Math.max(limits.tilt_min, Math.min(limits.tilt_max, this.pitch));
+    return [pan, tilt];
+  }
+}

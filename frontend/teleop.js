@@ -1,0 +1,78 @@
+// The /ws/teleop client (protocol: backend/rigconsole/api/teleop_schema.py): versioned
+// messages with sequence numbers and client timestamps, pings for the round-trip time,
+// reconnect with back-off. Commands are only sent while the socket is open.
+export const PROTOCOL_VERSION = 1;
+
+export class Teleop {
+  constructor({ token, label, onWelcome, onState, onError, onAck, onStatus }) {
+    Object.assign(this, { token, label, onWelcome, onState, onError, onAck, onStatus });
+    this.seq = 0;
+    this.ws = null;
+    this.rttMs = null;
+    this.rttSamples = [];
+    this.welcome = null;
+    this.closedByPage = false;
+    this.retryMs = 500;
+  }
+
+  get open() { return this.ws !== null && this.ws.readyState === WebSocket.OPEN; }
+
+  connect() {
+    const proto = location.protocol === "https:" ? "wss" : "ws";
+    const q = new URLSearchParams({ token: this.token, label: this.label || "" });
+    const ws = new WebSocket(`${proto}://${location.host}/ws/teleop?${q}`);
+    this.ws = ws;
+    this.onStatus?.("connecting");
+    ws.onopen = () => {
+      this.retryMs = 500;
+      this.onStatus?.("open");
+      clearInterval(this.pinger);
+      this.pinger = setInterval(() => this.send("ping", { rtt_ms: this.rttMs }), 500);
+    };
+    ws.onmessage = (ev) => this.dispatch(JSON.parse(ev.data));
+    ws.onclose = (ev) => {
+      clearInterval(this.pinger);
+      this.welcome = null;
+      this.onStatus?.("closed", ev);
+      if (this.closedByPage || ev.code === 4401) return;
+      setTimeout(() => this.connect(), this.retryMs);
+      this.retryMs = Math.min(this.retryMs * 2, 5000);
+    };
+  }
+
+  dispatch(msg) {
+    if (msg.v !== PROTOCOL_VERSION) { this.onError?.({ code: "version", detail: `server speaks v${msg.v}` }); return; }
+    switch (msg.type) {
+      case "welcome": this.welcome = msg; this.onWelcome?.(msg); break;
+      case "state": this.onState?.(msg); break;
+      case "pong": this.notePong(msg); break;
+      case "ack": this.onAck?.(msg); break;
+      case "error": this.onError?.(msg); break;
+      default: break;
+    }
+  }
+
+  notePong(msg) {
+    const rtt = performance.now() - msg.t_client_ms;
+    this.rttSamples.push(rtt);
+    if (this.rttSamples.length > 20) this.rttSamples.shift();
+    const sorted = [...this.rttSamples].sort((a, b) => a - b);
+    this.rttMs = sorted[Math.floor(sorted.length / 2)];
+    this.lastRttMs = rtt;
+  }
+
+  send(type, fields = {}) {
+    if (!this.open) return false;
+    this.seq += 1;
+    const msg = { v: PROTOCOL_VERSION, type, seq: this.seq, t_client_ms: performance.now(), ...fields };
+    if (msg.rtt_ms === null) delete msg.rtt_ms;
+    this.ws.send(JSON.stringify(msg));
+    return true;
+  }
+
+  close() {
+    this.closedByPage = true;
+    clearInterval(this.pinger);
+    if (this.ws) this.ws.close(1000, "page closed");
+  }
+}
