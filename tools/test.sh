@@ -7,7 +7,8 @@ python3 -m pip install --quiet --disable-pip-version-check -e '.[test]'
 # the browser tests drive Debian's Chromium through Playwright (`playwright install` cannot
 # download browsers here); install it on a fresh machine (we run as root)
 if [ ! -x /usr/bin/chromium ]; then
-  apt-get update && apt-get install -y chromium
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -q && apt-get install -y -q chromium
 fi
 echo "== ruff"
 ruff check backend tests
