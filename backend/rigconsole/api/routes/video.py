@@ -1,0 +1,82 @@
+"""Stereo video: WebRTC signaling, the resolution preset and the live figures. The page side
+is ``frontend/video.js`` (served under ``/static/``)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Request
+from pydantic import BaseModel, Field
+
+from rigconsole.api.deps import OperatorDep, ReaderDep
+from rigconsole.config import VideoPreset
+from rigconsole.errors import Conflict
+from rigconsole.video.service import VideoService
+
+router = APIRouter(tags=["video"])
+
+
+class OfferRequest(BaseModel):
+    sdp: Annotated[str, Field(min_length=1, max_length=200_000)]
+    type: Literal["offer"]
+    # the operator's choice switches the shared stream; a supervisor's is ignored
+    preset: VideoPreset | None = None
+
+
+class OfferAnswer(BaseModel):
+    sdp: str
+    type: Literal["answer"]
+    id: int
+    preset: VideoPreset
+
+
+class PresetRequest(BaseModel):
+    preset: VideoPreset
+
+
+class ClientStats(BaseModel):
+    """What the page measured: received frames per second (mean and worst second), glass-to-
+    glass latency from the capture stamp, received megabits per second (both eyes)."""
+
+    id: int
+    fps: Annotated[float, Field(ge=0, le=1000)]
+    fps_min: Annotated[float, Field(ge=0, le=1000)]
+    latency_ms: Annotated[float, Field(ge=0, le=1e6)] | None = None
+    mbps: Annotated[float, Field(ge=0, le=1e4)] | None = None
+
+
+def _video(request: Request) -> VideoService:
+    video: VideoService | None = getattr(request.app.state, "video", None)
+    if video is None:
+        raise Conflict("video is off (RIGCONSOLE_VIDEO=0)")
+    return video
+
+
+@router.post("/webrtc/offer", response_model=OfferAnswer)
+async def offer(body: OfferRequest, request: Request, role: ReaderDep) -> dict[str, Any]:
+    """SDP offer in (two recvonly video m-lines: left eye, right eye), SDP answer out.
+    Operator and supervisor tokens both watch; the answer carries the peer id for stats."""
+    return await _video(request).answer(body.sdp, role.value, body.preset)
+
+
+@router.get("/video")
+def get_video(request: Request, _role: ReaderDep) -> dict[str, Any]:
+    """The stream's live figures (as in ``/api/state``'s ``video``) and the ICE servers a
+    page should use (``video.ice_servers``; empty: host candidates only)."""
+    video = _video(request)
+    servers = [s.model_dump() for s in video.cfg.ice_servers]
+    return {**video.stats(), "ice_servers": servers}
+
+
+@router.put("/video/preset")
+def put_preset(body: PresetRequest, request: Request, _role: OperatorDep) -> dict[str, Any]:
+    """Switch every viewer's stream to 640x480, 800x600 or 1280x720 while it runs."""
+    video = _video(request)
+    video.set_preset(body.preset)
+    return video.stats()
+
+
+@router.post("/video/stats", status_code=204)
+def post_client_stats(body: ClientStats, request: Request, _role: ReaderDep) -> None:
+    """The page's own figures, shown in ``/api/state`` under ``video.clients``."""
+    _video(request).report_client(body.id, body.model_dump(exclude={"id"}))

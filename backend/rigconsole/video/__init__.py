@@ -1,0 +1,1 @@
+"""Stereo video over WebRTC: sources, the shared encode pipeline, tracks, signaling."""

@@ -1,0 +1,232 @@
+"""The video service: the stereo pipeline, one aiortc peer connection per viewer, signaling,
+cleanup and the live figures for ``/api/state``.
+
+Design choices (measured in ``rigconsole bench video``):
+
+* two video tracks (left, right) rather than one side-by-side track: each eye encodes in its
+  own thread, so a pair costs one encode of wall time on two cores (a 1600x600 side-by-side
+  frame is one serial encode), and the page can show one eye without decoding both;
+* H.264 encoded once per eye and shared by every viewer (``video.fanout``): supervisors add
+  packetization, not encoding, so the operator's stream and the servo loop never pay for them;
+* host candidates only, unless STUN/TURN servers are configured (``video.ice_servers``).
+
+A peer is closed and forgotten when its connection fails or closes, or when it has not
+connected within ``CONNECT_TIMEOUT_S``; its tracks leave the pipeline, so nothing accumulates
+across reconnects.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import itertools
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from aiortc import RTCConfiguration, RTCIceServer, RTCPeerConnection, RTCSessionDescription
+from aiortc.rtcrtpsender import RTCRtpSender
+
+from rigconsole.config import VIDEO_PRESETS, ConsoleConfig, VideoConfig
+from rigconsole.errors import BadRequest, Conflict
+from rigconsole.hardware.protocols import StereoCamera
+from rigconsole.hardware.registry import Devices
+from rigconsole.video import patches
+from rigconsole.video.pipeline import StereoPipeline
+from rigconsole.video.sources import build_stereo_camera
+from rigconsole.video.tracks import Viewer
+
+log = logging.getLogger(__name__)
+CONNECT_TIMEOUT_S = 20.0
+CLIENT_STATS_MAX_AGE_S = 10.0
+
+
+@dataclass
+class Peer:
+    id: int
+    role: str
+    pc: RTCPeerConnection
+    viewer: Viewer
+    created_s: float = field(default_factory=time.monotonic)
+    client_stats: dict[str, Any] | None = None
+    client_stats_t_s: float = 0.0
+    deadline: asyncio.Task[None] | None = None
+
+
+class VideoService:
+    def __init__(self, cfg: VideoConfig, source: StereoCamera) -> None:
+        self.cfg = cfg
+        self.source = source
+        patches.apply(
+            offer_loopback=cfg.offer_loopback_candidate,
+            h264_preset=cfg.h264_preset,
+            rate_hz=cfg.rate_hz,
+        )
+        self.pipeline = StereoPipeline(cfg, source)
+        self.peers: dict[int, Peer] = {}
+        self._ids = itertools.count(1)
+        self._tasks: set[asyncio.Task[None]] = set()
+        self._closed = False
+        self.loop: asyncio.AbstractEventLoop | None = None  # the loop the peers live on
+
+    # ---- signaling ---------------------------------------------------------------------------
+    async def answer(self, sdp: str, role: str, preset: str | None = None) -> dict[str, Any]:
+        """SDP offer in (two recvonly video m-lines: left, right), answer out."""
+        if self._closed:
+            raise Conflict("video is shutting down")
+        if len(self.peers) >= self.cfg.max_viewers:
+            raise Conflict(f"{len(self.peers)} viewers already watch (video.max_viewers)")
+        if preset is not None and role == "operator":
+            self.set_preset(preset)
+        loop = self.loop = asyncio.get_running_loop()
+        pc = RTCPeerConnection(
+            RTCConfiguration(
+                iceServers=[
+                    RTCIceServer(
+                        urls=s.urls, username=s.username or None, credential=s.credential or None
+                    )
+                    for s in self.cfg.ice_servers
+                ]
+            )
+        )
+        viewer = Viewer(self.pipeline, loop)
+        try:
+            senders = [pc.addTrack(track) for track in viewer.tracks]
+            self._prefer_codec(pc, senders)
+            await self._negotiate(pc, sdp)
+        except Exception:
+            viewer.close()
+            await pc.close()
+            raise
+        peer = Peer(next(self._ids), role, pc, viewer)
+        self.peers[peer.id] = peer
+        self._watch(peer, senders)
+        log.info("video peer %d (%s) answered", peer.id, role)
+        local = pc.localDescription
+        return {"sdp": local.sdp, "type": local.type, "id": peer.id, "preset": self.preset}
+
+    def _prefer_codec(self, pc: RTCPeerConnection, senders: list[RTCRtpSender]) -> None:
+        mime = "video/h264" if self.cfg.codec == "h264" else "video/vp8"
+        caps = RTCRtpSender.getCapabilities("video").codecs
+        prefs = [c for c in caps if c.mimeType.lower() == mime]
+        prefs += [c for c in caps if c.mimeType.lower() == "video/rtx"]
+        for t in pc.getTransceivers():
+            if t.sender in senders:
+                t.setCodecPreferences(prefs)
+
+    async def _negotiate(self, pc: RTCPeerConnection, sdp: str) -> None:
+        try:
+            await pc.setRemoteDescription(RTCSessionDescription(sdp=sdp, type="offer"))
+        except Exception as exc:  # aiortc raises ValueError, InvalidStateError, ... on bad SDP
+            raise BadRequest(f"the SDP offer was refused: {exc}", field="sdp") from exc
+        codec = self.cfg.codec.upper()
+        wrong = BadRequest(
+            f"the offer needs exactly two video m-lines (left, right) that receive {codec}",
+            field="sdp",
+        )
+        transceivers = pc.getTransceivers()
+        if len(transceivers) != 2 or any(t.mid is None for t in transceivers):
+            raise wrong
+        await pc.setLocalDescription(await pc.createAnswer())
+        answer_sdp = pc.localDescription.sdp
+        if "m=video 0 " in answer_sdp or any(
+            t.currentDirection not in ("sendonly", "sendrecv") for t in transceivers
+        ):
+            raise wrong
+
+    def _watch(self, peer: Peer, senders: list[RTCRtpSender]) -> None:
+        if self.pipeline.fanout:
+            for sender in senders:  # a receiver's PLI/FIR asks the shared encoders for an IDR
+                sender._send_keyframe = self.pipeline.request_keyframe  # type: ignore[method-assign]
+
+        @peer.pc.on("connectionstatechange")
+        async def on_state() -> None:
+            state = peer.pc.connectionState
+            if state == "connected":
+                peer.viewer.start()
+            elif state in ("failed", "closed"):
+                await self.close_peer(peer.id)
+
+        peer.deadline = self._spawn(self._connect_deadline(peer))
+
+    async def _connect_deadline(self, peer: Peer) -> None:
+        await asyncio.sleep(CONNECT_TIMEOUT_S)
+        if peer.id in self.peers and peer.pc.connectionState != "connected":
+            log.info("video peer %d never connected; closing", peer.id)
+            await self.close_peer(peer.id)
+
+    def _spawn(self, coro: Any) -> asyncio.Task[None]:
+        task: asyncio.Task[None] = asyncio.ensure_future(coro)
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+        return task
+
+    async def close_peer(self, peer_id: int) -> None:
+        peer = self.peers.pop(peer_id, None)
+        if peer is None:
+            return
+        peer.viewer.close()
+        if peer.deadline is not None and peer.deadline is not asyncio.current_task():
+            peer.deadline.cancel()
+        await peer.pc.close()
+        log.info("video peer %d closed", peer_id)
+
+    # ---- controls and figures ----------------------------------------------------------------
+    def set_preset(self, preset: str) -> None:
+        if preset not in VIDEO_PRESETS:
+            raise BadRequest(f"preset must be one of {sorted(VIDEO_PRESETS)}", field="preset")
+        self.pipeline.set_preset(preset)
+
+    @property
+    def preset(self) -> str:
+        return self.pipeline.preset
+
+    def report_client(self, peer_id: int, stats: dict[str, Any]) -> None:
+        peer = self.peers.get(peer_id)
+        if peer is None:
+            raise Conflict(f"no video peer {peer_id} (closed or never opened)")
+        peer.client_stats, peer.client_stats_t_s = stats, time.monotonic()
+
+    def stats(self) -> dict[str, Any]:
+        now = time.monotonic()
+        clients = [
+            {
+                "id": p.id,
+                "role": p.role,
+                "state": p.pc.connectionState,
+                **(
+                    p.client_stats
+                    if p.client_stats and now - p.client_stats_t_s < CLIENT_STATS_MAX_AGE_S
+                    else {}
+                ),
+            }
+            for p in list(self.peers.values())
+        ]
+        latencies = [c["latency_ms"] for c in clients if c.get("latency_ms") is not None]
+        return {
+            "enabled": True,
+            "codec": self.cfg.codec,
+            "presets": list(VIDEO_PRESETS),
+            "rate_hz": self.cfg.rate_hz,
+            **self.pipeline.stats(),
+            "latency_ms": min(latencies) if latencies else None,
+            "clients": clients,
+        }
+
+    async def close(self) -> None:
+        self._closed = True
+        for peer_id in list(self.peers):
+            await self.close_peer(peer_id)
+        for task in list(self._tasks):
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        await asyncio.to_thread(self.pipeline.close)
+        await asyncio.to_thread(self.source.close)
+
+
+async def start_video(cfg: ConsoleConfig, devices: Devices) -> VideoService:
+    """Build the configured stereo camera and the video service (idle until a viewer comes)."""
+    source = await asyncio.to_thread(build_stereo_camera, cfg, devices)
+    return VideoService(cfg.video, source)
