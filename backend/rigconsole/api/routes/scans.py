@@ -1,0 +1,153 @@
+"""Scans and the active map: start, watch, cancel, points in three formats, import, delete."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, HTTPException, Query, Request, status
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import PlainTextResponse, Response
+from pydantic import BaseModel, ConfigDict, Field
+
+from rigconsole.api.deps import AnyOperatorDep, OperatorDep, ReaderDep, RigDep
+from rigconsole.errors import BadRequest
+from rigconsole.mapping.formats import FormatError, format_3dmapdata, format_ply, parse_3dmapdata
+from rigconsole.rig import RigService
+
+router = APIRouter(tags=["scans"])
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+MAX_IMPORT_BYTES = 64 * 1024 * 1024
+
+
+class ScanRequest(BaseModel):
+    """A scan; every parameter left out comes from config ``[scan.main]`` / ``[scan.local]``."""
+
+    model_config = ConfigDict(extra="forbid")
+    kind: Literal["main", "local"] = Field(description="main: wide raster; local: narrow steps")
+    pan_min_rad: Finite | None = Field(None, description="main: sector start, radians")
+    pan_max_rad: Finite | None = Field(None, description="main: sector end, radians")
+    tilt_min_rad: Finite | None = Field(None, description="main: lowest row, radians")
+    tilt_max_rad: Finite | None = Field(None, description="main: highest row, radians")
+    tilt_step_rad: Finite | None = Field(None, description="main: between rows, radians")
+    pan_speed_rad_s: Finite | None = Field(None, description="main: pan speed, rad/s")
+    adaptive: bool | None = Field(None, description="main: adaptive pan speed")
+    adaptive_max_speed_rad_s: Finite | None = Field(None, description="main: rad/s")
+    cross: bool | None = Field(None, description="main: add the vertical pass + cross filter")
+    cross_step_rad: Finite | None = Field(None, description="main: between columns, radians")
+    half_width_pan_rad: Finite | None = Field(None, description="local: +- pan, radians")
+    half_width_tilt_rad: Finite | None = Field(None, description="local: +- tilt, radians")
+    step_rad: Finite | None = Field(None, description="local: step, radians")
+    repetitions: Literal[5, 7] | None = Field(None, description="local: readings per step")
+
+
+class ScanStarted(BaseModel):
+    id: int
+
+
+class MapRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    scan_ids: list[int] | None = Field(
+        description="the scans whose union is the active map; null = the latest complete scan",
+        max_length=1000,
+    )
+
+
+def _record(rig: RigService, scan_id: int) -> dict[str, Any]:
+    record = rig.scanner.store.get(scan_id)
+    if record is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"scan {scan_id} does not exist")
+    return rig.scanner.describe(record)
+
+
+@router.post("/scans", status_code=status.HTTP_202_ACCEPTED, response_model=ScanStarted)
+async def start_scan(body: ScanRequest, rig: RigDep, role: OperatorDep) -> ScanStarted:
+    """Start a scan (the arm must be homed and still; it is held still until the scan ends)."""
+    overrides = body.model_dump(exclude_none=True, exclude={"kind"})
+    scan_id = await run_in_threadpool(rig.scanner.start, body.kind, overrides, role.value)
+    return ScanStarted(id=scan_id)
+
+
+@router.get("/scans")
+def list_scans(
+    rig: RigDep, _role: ReaderDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100
+) -> dict[str, Any]:
+    """The newest scans first (no points; see /scans/{id}/points)."""
+    return {"scans": [rig.scanner.describe(r) for r in rig.scanner.store.recent(limit=limit)]}
+
+
+@router.get("/scans/{scan_id}")
+def get_scan(scan_id: int, rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
+    """Status (running, complete, cancelled, failed), progress 0..1, parameters, counts."""
+    return _record(rig, scan_id)
+
+
+@router.post("/scans/{scan_id}/cancel")
+def cancel_scan(scan_id: int, rig: RigDep, _role: AnyOperatorDep) -> dict[str, Any]:
+    """Stop a running scan (any operator, like stop); it ends "cancelled", points kept."""
+    _record(rig, scan_id)
+    if not rig.scanner.cancel(scan_id):
+        raise HTTPException(status.HTTP_409_CONFLICT, f"scan {scan_id} is not running")
+    rig.scanner.wait(10.0)
+    return _record(rig, scan_id)
+
+
+@router.get("/scans/{scan_id}/points", response_model=None)
+def scan_points(
+    scan_id: int,
+    rig: RigDep,
+    _role: ReaderDep,
+    format: Literal["json", "txt", "ply"] = "json",
+) -> Response | dict[str, Any]:
+    """Points in the base frame, metres: json, the old 3dmapdata.txt, or ASCII PLY."""
+    _record(rig, scan_id)
+    points = rig.scanner.store.points(scan_id)
+    if format == "txt":
+        return PlainTextResponse(
+            format_3dmapdata(points),
+            headers={"Content-Disposition": f'attachment; filename="3dmapdata_{scan_id}.txt"'},
+        )
+    if format == "ply":
+        return PlainTextResponse(format_ply(points), media_type="application/x-ply")
+    return {"id": scan_id, "frame": "base", "unit": "m", "points_m": points.round(5).tolist()}
+
+
+@router.delete("/scans/{scan_id}")
+def delete_scan(scan_id: int, rig: RigDep, _role: OperatorDep) -> dict[str, Any]:
+    """Delete a scan (409 while it runs); the active map drops it."""
+    _record(rig, scan_id)
+    rig.scanner.delete(scan_id)
+    return {"deleted": scan_id, "map": rig.scanner.map_state()}
+
+
+@router.post("/scans/import", status_code=status.HTTP_201_CREATED)
+async def import_scan(request: Request, rig: RigDep, role: OperatorDep) -> dict[str, Any]:
+    """Import a 3dmapdata.txt (body: the file's text; base frame, metres). Bad content is
+    refused with 422 naming the line, and nothing is stored."""
+    body = await request.body()
+    if len(body) > MAX_IMPORT_BYTES:
+        raise BadRequest(f"the file is larger than {MAX_IMPORT_BYTES} bytes", field="body")
+    try:
+        points = parse_3dmapdata(body.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise BadRequest(f"not UTF-8 text (byte {exc.start})", field="body") from None
+    except FormatError as exc:
+        raise BadRequest(str(exc), field=f"line {exc.line}") from None
+    scan_id = rig.scanner.store.add_complete(
+        "import", points, {"format": "3dmapdata.txt"}, role.value
+    )
+    rig.events.record(
+        "scan_imported", f"imported {points.shape[0]} points as scan {scan_id}", role=role.value
+    )
+    return _record(rig, scan_id)
+
+
+@router.put("/map")
+def put_map(body: MapRequest, rig: RigDep, _role: OperatorDep) -> dict[str, Any]:
+    """Choose the active map (the union of these scans); it feeds the collision guard."""
+    return rig.scanner.set_map(body.scan_ids)
+
+
+@router.get("/map")
+def get_map(rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
+    """The active map: scan ids, point count, whether it is the default (latest complete)."""
+    return rig.scanner.map_state()

@@ -1,0 +1,354 @@
+"""The scan service: runs one scan at a time in a worker thread, stores it, feeds the map.
+
+**The arm is held still while a scan runs**: a scan starts only with the arm homed, idle and
+not moving; jogs and gotos are refused with 409 until it ends (``RigService`` asks
+:attr:`ScanService.active`), and the pose recorded at the start (T_3^0 = A1 A2 A3) turns every
+reading into the base frame. If the arm moved anyway (it is checked at the end) the scan is
+marked failed, its points kept.
+
+A device fault mid-scan (a silent or garbled PTU, a lost range bridge) ends the scan "failed"
+with the points read so far filtered and kept; the fault goes to the rig's device state, so the
+device poller reconnects the driver; the arm is never touched.
+
+The active map is the union of the chosen scans (default: the latest complete scan); it is
+handed to ``rig.world.rebuild_async`` (built off the control thread, swapped in atomically).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from pydantic import ValidationError
+
+from rigconsole.clock import Clock
+from rigconsole.errors import BadRequest, Conflict
+from rigconsole.hardware.errors import DeviceError
+from rigconsole.mapping.cloud import Cloud, base2ptu, filter_cloud, readings_to_cloud
+from rigconsole.mapping.params import LocalScanParams, MainScanParams
+from rigconsole.mapping.patterns import (
+    ArmMoved,
+    Cancelled,
+    ReadingLog,
+    ScanIO,
+    run_local,
+    run_main,
+)
+from rigconsole.mapping.sensors import Calibration
+from rigconsole.storage.scans import ScanRecord, ScanStore
+
+if TYPE_CHECKING:
+    from rigconsole.rig import RigService
+
+log = logging.getLogger(__name__)
+F64 = Any
+# the arm counts as still below this joint speed, and as unmoved within this angle
+STILL_RAD_S = 1e-3
+MOVED_RAD = 2e-3
+
+
+@dataclass
+class ActiveScan:
+    id: int
+    kind: str
+    params: MainScanParams | LocalScanParams
+    q_rad: F64
+    base_to_ptu: F64  # base2ptu at the scan pose
+    log: ReadingLog = field(default_factory=ReadingLog)
+    cancel: threading.Event = field(default_factory=threading.Event)
+    progress: float = 0.0
+    status: str = "running"
+    point_count: int = 0
+    message: str = ""
+    thread: threading.Thread | None = None
+    # the commanded pose at the start: the arm is held if the setpoint never leaves it (the
+    # measured pose jitters with the servo; it places the readings)
+    setpoint_q_rad: F64 = None
+
+
+class ScanService:
+    def __init__(self, rig: RigService, store: ScanStore, clock: Clock) -> None:
+        self.rig = rig
+        self.store = store
+        self.clock = clock
+        self.cfg = rig.cfg.scan
+        sensors = rig.cfg.rig.range.sensors
+        self.calibrations = tuple(Calibration.from_config(s) for s in sensors)
+        self.offsets_head_m = [s.offset_head_m for s in sensors]
+        self._lock = threading.Lock()
+        self._current: ActiveScan | None = None
+        self._last: ActiveScan | None = None
+        self.map_ids: list[int] = []
+
+    # ---- state ---------------------------------------------------------------------------
+    @property
+    def progress(self) -> float | None:
+        """The running scan's progress 0..1, or None."""
+        cur = self._current
+        return cur.progress if cur is not None and cur.status == "running" else None
+
+    @property
+    def active(self) -> int | None:
+        """The running scan's id, or None."""
+        cur = self._current
+        return cur.id if cur is not None and cur.status == "running" else None
+
+    def state(self) -> dict[str, Any] | None:
+        """The running scan, else the last one of this session, for the state stream."""
+        s = self._current or self._last
+        if s is None:
+            return None
+        count = self._live_count(s) if s.status == "running" else s.point_count
+        return {
+            "id": s.id,
+            "kind": s.kind,
+            "status": s.status,
+            "progress": round(s.progress, 4),
+            "point_count": count,
+        }
+
+    def _live_count(self, s: ActiveScan) -> int:
+        return len(self.live_points_m(s))
+
+    def live_points_m(self, scan: ActiveScan | None = None) -> F64:
+        """(N, 3) base-frame points of the running scan so far (unfiltered), for live views."""
+        s = scan or self._current
+        if s is None:
+            return np.empty((0, 3))
+        cloud = readings_to_cloud(
+            s.log.arrays(), self.calibrations, self.offsets_head_m, s.base_to_ptu
+        )
+        return cloud.points_base_m
+
+    def describe(self, record: ScanRecord) -> dict[str, Any]:
+        out = record.to_json()
+        s = self._current
+        if s is not None and s.id == record.id:
+            out.update(
+                progress=s.progress, point_count=self._live_count(s), reading_count=len(s.log)
+            )
+        out["active_map"] = record.id in self.map_ids
+        return out
+
+    # ---- starting, cancelling ------------------------------------------------------------
+    def params_for(self, kind: str, overrides: dict[str, Any]) -> MainScanParams | LocalScanParams:
+        base = self.cfg.main if kind == "main" else self.cfg.local
+        try:
+            params = type(base).model_validate({**base.model_dump(), **overrides})
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            where = ".".join(str(p) for p in err["loc"]) or None
+            raise BadRequest(f"{where or 'parameters'}: {err['msg']}", field=where) from None
+        if isinstance(params, MainScanParams):
+            pmin, pmax, tmin, tmax = self.rig.ptu_limits_rad
+            if params.pan_min_rad < pmin or params.pan_max_rad > pmax:
+                raise BadRequest(
+                    f"the pan sector must lie within [{pmin:.3f}, {pmax:.3f}]", field="pan_min_rad"
+                )
+            if params.tilt_min_rad < tmin or params.tilt_max_rad > tmax:
+                raise BadRequest(
+                    f"the tilt sector must lie within [{tmin:.3f}, {tmax:.3f}]",
+                    field="tilt_min_rad",
+                )
+        return params
+
+    def start(self, kind: str, overrides: dict[str, Any], role: str) -> int:
+        if kind not in ("main", "local"):
+            raise BadRequest("kind must be 'main' or 'local'", field="kind")
+        params = self.params_for(kind, overrides)
+        rig = self.rig
+        with self._lock:
+            if self.active is not None:
+                raise Conflict(f"scan {self.active} is running")
+            arm = rig.devices.arm
+            if arm.busy is not None or rig.operation is not None:
+                raise Conflict(f"the arm is {arm.busy or rig.operation}")
+            if not arm.homed:
+                raise Conflict("the arm is not homed: POST /api/robot/home first")
+            snap = rig.snapshot()
+            if float(np.max(np.abs(snap.setpoint_qd_rad_s))) > STILL_RAD_S:
+                raise Conflict("the arm is moving: a scan needs it still")
+            if rig.ptu_reading.fault:
+                raise DeviceError("ptu", rig.ptu_reading.fault)
+            q = np.array(snap.measured_q_rad, dtype=np.float64)
+            T = base2ptu(rig.kin, q, rig.cfg.arm.ptu_mount)
+            scan_id = self.store.create(kind, params.model_dump(), [float(v) for v in q], role)
+            scan = ActiveScan(scan_id, kind, params, q, T)
+            scan.setpoint_q_rad = np.array(snap.setpoint_q_rad, dtype=np.float64)
+            self._current = scan
+        rig.loop.command_stop("scan")  # hold the arm where it is
+        rig.events.record(
+            "scan_started", f"{kind} scan {scan_id} started", role=role, data={"id": scan_id}
+        )
+        scan.thread = threading.Thread(
+            target=self._run, args=(scan,), name=f"scan-{scan_id}", daemon=True
+        )
+        scan.thread.start()
+        return scan_id
+
+    def cancel(self, scan_id: int) -> bool:
+        """Ask the running scan to stop; False if ``scan_id`` is not running."""
+        s = self._current
+        if s is None or s.id != scan_id or s.status != "running":
+            return False
+        s.cancel.set()
+        return True
+
+    def wait(self, timeout_s: float = 10.0) -> None:
+        s = self._current
+        if s is not None and s.thread is not None:
+            s.thread.join(timeout_s)
+
+    def close(self) -> None:
+        s = self._current
+        if s is not None:
+            s.cancel.set()
+        self.wait(5.0)
+
+    # ---- the worker ----------------------------------------------------------------------
+    def _io(self, scan: ActiveScan) -> ScanIO:
+        rig = self.rig
+
+        def on_progress(fraction: float) -> None:
+            scan.progress = fraction
+
+        def on_position(pan: float, tilt: float) -> None:
+            rig.ptu_reading.value, rig.ptu_reading.t_s = (pan, tilt), time.monotonic()
+
+        def check_still() -> None:
+            moved = float(np.max(np.abs(rig.snapshot().setpoint_q_rad - scan.setpoint_q_rad)))
+            if moved > MOVED_RAD:
+                raise ArmMoved(f"the arm moved {moved:.4f} rad during the scan")
+
+        return ScanIO(
+            rig.devices.ptu,
+            rig.devices.ranges,
+            self.clock,
+            rig._ptu_lock,
+            scan.cancel,
+            sweep_timeout_factor=self.cfg.sweep_timeout_factor,
+            calibrations=self.calibrations,
+            on_progress=on_progress,
+            on_position=on_position,
+            check_still=check_still,
+        )
+
+    def _run(self, scan: ActiveScan) -> None:
+        t0 = self.clock.now()
+        status, message = "complete", ""
+        try:
+            io = self._io(scan)
+            if isinstance(scan.params, MainScanParams):
+                run_main(io, scan.params, scan.log)
+            else:
+                run_local(io, scan.params, scan.log, self.rig.ptu_limits_rad)
+        except Cancelled:
+            status, message = "cancelled", "cancelled by request"
+            self._halt_ptu()
+        except DeviceError as exc:
+            status, message = "failed", f"device fault: {exc}"
+            self._device_fault(exc)
+        except ArmMoved as exc:
+            status, message = "failed", str(exc)
+            self._halt_ptu()
+        except Exception as exc:  # a bug must not leave the scan "running" forever
+            log.exception("scan %d", scan.id)
+            status, message = "failed", f"internal error: {exc}"
+            self._halt_ptu()
+        moved = float(np.max(np.abs(self.rig.snapshot().setpoint_q_rad - scan.setpoint_q_rad)))
+        if status == "complete" and moved > MOVED_RAD:
+            status, message = "failed", f"the arm moved {moved:.4f} rad during the scan"
+        self._finish(scan, status, message, self.clock.now() - t0)
+
+    def _halt_ptu(self) -> None:
+        self.rig.devices.ptu.stop()
+
+    def _device_fault(self, exc: DeviceError) -> None:
+        rig = self.rig
+        reading = rig.range_reading if exc.device in ("bv4221", "range") else rig.ptu_reading
+        name = "range" if reading is rig.range_reading else "ptu"
+        rig._device_fault(reading, name, str(exc))
+        self._halt_ptu()
+
+    def finish_cloud(self, scan: ActiveScan) -> Cloud:
+        cloud = readings_to_cloud(
+            scan.log.arrays(), self.calibrations, self.offsets_head_m, scan.base_to_ptu
+        )
+        return filter_cloud(cloud, self.cfg.filters)
+
+    def _finish(self, scan: ActiveScan, status: str, message: str, duration_s: float) -> None:
+        try:
+            cloud = self.finish_cloud(scan)
+            self.store.finish(
+                scan.id,
+                status=status,
+                points_m=cloud.points_base_m,
+                reading_count=len(scan.log),
+                duration_s=duration_s,
+                message=message,
+                progress=1.0 if status == "complete" else scan.progress,
+            )
+            scan.point_count = len(cloud)
+        finally:
+            scan.status, scan.message = status, message
+            self._last, self._current = scan, None
+        self.rig.events.record(
+            f"scan_{status}",
+            f"{scan.kind} scan {scan.id} {status}" + (f": {message}" if message else ""),
+            data={"id": scan.id, "points": scan.point_count, "readings": len(scan.log)},
+        )
+        if status == "complete" and self.store.selection() is None:
+            self.refresh_map()
+
+    # ---- the active map ------------------------------------------------------------------
+    def load_map(self) -> None:
+        """At start-up: the stored active map (if any) into the collision world."""
+        if self.store.active_ids():
+            self.refresh_map()
+
+    def refresh_map(self) -> dict[str, Any]:
+        """Hand the active map (union of the chosen scans) to the collision world."""
+        ids = [i for i in self.store.active_ids() if self.store.get(i) is not None]
+        points = self.store.union(ids)
+        self.map_ids = ids
+        self.rig.world.rebuild_async(points, map_id="scans:" + ",".join(map(str, ids)))
+        return {
+            "scan_ids": ids,
+            "point_count": int(points.shape[0]),
+            "default": self.store.selection() is None,
+        }
+
+    def set_map(self, scan_ids: list[int] | None) -> dict[str, Any]:
+        if scan_ids is not None:
+            for i in scan_ids:
+                record = self.store.get(i)
+                if record is None:
+                    raise BadRequest(f"scan {i} does not exist", field="scan_ids")
+                if record.status == "running":
+                    raise Conflict(f"scan {i} is still running")
+        self.store.set_selection(scan_ids)
+        return self.refresh_map()
+
+    def map_state(self) -> dict[str, Any]:
+        n = self.rig.world.current().n_points
+        return {
+            "scan_ids": list(self.map_ids),
+            "point_count": int(self.store.union(self.map_ids).shape[0]),
+            "default": self.store.selection() is None,
+            "world_point_count": n,
+        }
+
+    def delete(self, scan_id: int) -> None:
+        if self.active == scan_id:
+            raise Conflict(f"scan {scan_id} is running: cancel it first")
+        if not self.store.delete(scan_id):
+            raise KeyError(scan_id)
+        chosen = self.store.selection()
+        if chosen is not None and scan_id in chosen:
+            self.store.set_selection([i for i in chosen if i != scan_id])
+        if scan_id in self.map_ids:
+            self.refresh_map()

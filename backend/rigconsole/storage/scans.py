@@ -1,0 +1,235 @@
+"""Scans in the console's SQLite database (the same WAL database as the event log).
+
+Every scan keeps its kind, parameters, start and end (wall time), duration on the devices'
+clock, status (running, complete, cancelled, failed), the arm pose it was taken at, reading and
+point counts and the points themselves (base frame, metres, float32 (N, 3) little-endian). The
+active map selection is one row: NULL means "the latest complete scan" (the default).
+A scan left "running" by a process that died is marked failed when the store opens.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rigconsole.storage.db import Database
+
+F64 = NDArray[np.float64]
+
+SCHEMA = (
+    """CREATE TABLE IF NOT EXISTS scans (
+        id INTEGER PRIMARY KEY AUTOINCREMENT,
+        kind TEXT NOT NULL,
+        status TEXT NOT NULL,
+        parameters TEXT NOT NULL DEFAULT '{}',
+        started_unix_s REAL NOT NULL,
+        ended_unix_s REAL,
+        duration_s REAL,
+        q_rad TEXT,
+        reading_count INTEGER NOT NULL DEFAULT 0,
+        point_count INTEGER NOT NULL DEFAULT 0,
+        progress REAL NOT NULL DEFAULT 0,
+        message TEXT NOT NULL DEFAULT '',
+        role TEXT NOT NULL DEFAULT 'system',
+        points BLOB
+    )""",
+    """CREATE TABLE IF NOT EXISTS active_map (
+        id INTEGER PRIMARY KEY CHECK (id = 1),
+        scan_ids TEXT
+    )""",
+)
+_COLUMNS = (
+    "id, kind, status, parameters, started_unix_s, ended_unix_s, duration_s, q_rad, "
+    "reading_count, point_count, message, role, progress"
+)
+
+
+@dataclass(frozen=True)
+class ScanRecord:
+    id: int
+    kind: str
+    status: str
+    parameters: dict[str, Any]
+    started_unix_s: float
+    ended_unix_s: float | None
+    duration_s: float | None
+    q_rad: list[float] | None
+    reading_count: int
+    point_count: int
+    message: str
+    role: str
+    progress: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        out = dict(self.__dict__)
+        out.pop("extra")
+        out.update(self.extra)
+        out["frame"] = "base"
+        return out
+
+
+def _record(row: tuple[Any, ...]) -> ScanRecord:
+    return ScanRecord(
+        id=int(row[0]),
+        kind=row[1],
+        status=row[2],
+        parameters=json.loads(row[3]),
+        started_unix_s=float(row[4]),
+        ended_unix_s=row[5],
+        duration_s=row[6],
+        q_rad=None if row[7] is None else json.loads(row[7]),
+        reading_count=int(row[8]),
+        point_count=int(row[9]),
+        message=row[10],
+        role=row[11],
+        progress=float(row[12]),
+    )
+
+
+def points_to_blob(points_m: F64) -> bytes:
+    return np.ascontiguousarray(np.asarray(points_m).reshape(-1, 3), dtype="<f4").tobytes()
+
+
+def blob_to_points(blob: bytes | None) -> F64:
+    if not blob:
+        return np.empty((0, 3))
+    return np.frombuffer(blob, dtype="<f4").reshape(-1, 3).astype(np.float64)
+
+
+class ScanStore:
+    def __init__(self, db: Database) -> None:
+        self.db = db
+        for statement in SCHEMA:
+            db.execute(statement)
+        columns = {row[1] for row in db.query("PRAGMA table_info(scans)")}
+        if "progress" not in columns:  # a database from before progress was stored
+            db.execute("ALTER TABLE scans ADD COLUMN progress REAL NOT NULL DEFAULT 0")
+        db.execute(
+            "UPDATE scans SET status = 'failed', message = 'interrupted: the console stopped "
+            "while the scan ran' WHERE status = 'running'"
+        )
+
+    # ---- scans ---------------------------------------------------------------------------
+    def create(
+        self, kind: str, parameters: dict[str, Any], q_rad: list[float] | None, role: str
+    ) -> int:
+        cur = self.db.execute(
+            "INSERT INTO scans (kind, status, parameters, started_unix_s, q_rad, role) "
+            "VALUES (?, 'running', ?, ?, ?, ?)",
+            (
+                kind,
+                json.dumps(parameters),
+                time.time(),
+                None if q_rad is None else json.dumps(q_rad),
+                role,
+            ),
+        )
+        return int(cur.lastrowid or 0)
+
+    def finish(
+        self,
+        scan_id: int,
+        *,
+        status: str,
+        points_m: F64,
+        reading_count: int,
+        duration_s: float | None,
+        message: str = "",
+        progress: float = 1.0,
+    ) -> None:
+        self.db.execute(
+            "UPDATE scans SET status = ?, ended_unix_s = ?, duration_s = ?, reading_count = ?, "
+            "point_count = ?, message = ?, points = ?, progress = ? WHERE id = ?",
+            (
+                status,
+                time.time(),
+                duration_s,
+                reading_count,
+                int(np.asarray(points_m).shape[0]),
+                message,
+                points_to_blob(points_m),
+                progress,
+                scan_id,
+            ),
+        )
+
+    def add_complete(
+        self, kind: str, points_m: F64, parameters: dict[str, Any], role: str, message: str = ""
+    ) -> int:
+        """Store a finished scan in one statement (imports): all of it or nothing."""
+        now = time.time()
+        cur = self.db.execute(
+            "INSERT INTO scans (kind, status, parameters, started_unix_s, ended_unix_s, "
+            "point_count, message, role, points, progress) "
+            "VALUES (?, 'complete', ?, ?, ?, ?, ?, ?, ?, 1.0)",
+            (
+                kind,
+                json.dumps(parameters),
+                now,
+                now,
+                int(points_m.shape[0]),
+                message,
+                role,
+                points_to_blob(points_m),
+            ),
+        )
+        return int(cur.lastrowid or 0)
+
+    def get(self, scan_id: int) -> ScanRecord | None:
+        rows = self.db.query(f"SELECT {_COLUMNS} FROM scans WHERE id = ?", (scan_id,))
+        return _record(rows[0]) if rows else None
+
+    def recent(self, *, limit: int = 100, before_id: int | None = None) -> list[ScanRecord]:
+        sql, params = f"SELECT {_COLUMNS} FROM scans", []
+        if before_id is not None:
+            sql += " WHERE id < ?"
+            params.append(before_id)
+        rows = self.db.query(sql + " ORDER BY id DESC LIMIT ?", (*params, limit))
+        return [_record(r) for r in rows]
+
+    def points(self, scan_id: int) -> F64:
+        rows = self.db.query("SELECT points FROM scans WHERE id = ?", (scan_id,))
+        return blob_to_points(rows[0][0]) if rows else np.empty((0, 3))
+
+    def delete(self, scan_id: int) -> bool:
+        return bool(self.db.execute("DELETE FROM scans WHERE id = ?", (scan_id,)).rowcount)
+
+    def latest_complete(self) -> int | None:
+        rows = self.db.query(
+            "SELECT id FROM scans WHERE status = 'complete' AND kind != 'import' "
+            "ORDER BY id DESC LIMIT 1"
+        )
+        return int(rows[0][0]) if rows else None
+
+    # ---- the active map ------------------------------------------------------------------
+    def selection(self) -> list[int] | None:
+        """The chosen scan ids, or None for the default (the latest complete scan)."""
+        rows = self.db.query("SELECT scan_ids FROM active_map WHERE id = 1")
+        if not rows or rows[0][0] is None:
+            return None
+        return [int(i) for i in json.loads(rows[0][0])]
+
+    def set_selection(self, scan_ids: list[int] | None) -> None:
+        value = None if scan_ids is None else json.dumps(sorted(set(scan_ids)))
+        self.db.execute(
+            "INSERT INTO active_map (id, scan_ids) VALUES (1, ?) "
+            "ON CONFLICT(id) DO UPDATE SET scan_ids = excluded.scan_ids",
+            (value,),
+        )
+
+    def active_ids(self) -> list[int]:
+        chosen = self.selection()
+        if chosen is not None:
+            return chosen
+        latest = self.latest_complete()
+        return [] if latest is None else [latest]
+
+    def union(self, scan_ids: list[int]) -> F64:
+        chunks = [self.points(i) for i in scan_ids]
+        return np.concatenate(chunks) if chunks else np.empty((0, 3))
