@@ -177,3 +177,27 @@ def test_console_config_serves_the_site_gamepad_mapping(client: TestClient) -> N
     assert schema["version"] == 1
     page = client.get("/?token=x")
     assert page.status_code == 200 and 'id="video-area"' in page.text
+
+
+def test_gamepad_motion_and_head_tracking_are_refused_while_a_scan_runs(
+    client: TestClient,
+) -> None:
+    r = client.post("/api/scans", headers=OP, json={"kind": "local"})
+    assert r.status_code == 202
+    scan_id = r.json()["id"]
+    try:
+        with connect(client, label="scanner-watch") as ws:
+            c = Conn(ws)
+            q0 = c.next("state")["state"]["robot"]["setpoint_q_rad"]
+            c.send("command", deadman=True, mode="joint", axes=[0.8, 0, 0, 0, 0])
+            err = c.next("error")
+            assert err["code"] == "scan_running"
+            c.send("ptu", pan_rad=0.2, tilt_rad=0.0)
+            assert c.next("error")["code"] == "scan_running"
+            assert c.next("state")["state"]["robot"]["setpoint_q_rad"] == q0
+    finally:
+        client.post(f"/api/scans/{scan_id}/cancel", headers=OP)
+        wait_for(
+            lambda: client.get(f"/api/scans/{scan_id}", headers=OP).json()["status"] != "running",
+            timeout_s=20,
+        )

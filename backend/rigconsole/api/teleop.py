@@ -167,6 +167,8 @@ class TeleopSession:
         self.deadman = msg.deadman
         axes = (msg.axes[0], msg.axes[1], msg.axes[2], msg.axes[3], msg.axes[4])
         active = msg.deadman and any(a != 0.0 for a in axes)
+        if active and self.rig.scanner.active is not None:
+            self._refuse(msg, "scan_running", "a scan is running: the arm is held still")
         if active:
             loop.command_velocity(mode, axes, source="teleop", seq=msg.seq)
             self.rig.lease.touch(self.client_id, motion=True)
@@ -185,6 +187,8 @@ class TeleopSession:
                 f"tilt_rad within [{tmin:.3f}, {tmax:.3f}]",
                 msg.seq,
             )
+        if self.rig.scanner.active is not None:
+            self._refuse(msg, "scan_running", "a scan is running: it owns the PTU")
         self.ptu_target = (msg.pan_rad, msg.tilt_rad)
         return []
 
