@@ -87,8 +87,13 @@ def goto(body: GotoRequest, rig: RigDep, role: OperatorDep) -> GotoAccepted:
         assert body.q_rad is not None
         q, label = np.array(body.q_rad), ""
     plan = rig.goto(q, label, role.value)
-    return GotoAccepted(q_goal_rad=[float(v) for v in q], label=label, plan_id=plan["id"],
-                        duration_s=plan["duration_s"], detail=f"executing plan {plan['id']}")
+    return GotoAccepted(
+        q_goal_rad=[float(v) for v in q],
+        label=label,
+        plan_id=plan["id"],
+        duration_s=plan["duration_s"],
+        detail=f"executing plan {plan['id']}",
+    )
 
 
 @router.put("/speed", response_model=Accepted)
