@@ -33,6 +33,7 @@ def rig_for(g: Guarded) -> Any:
         events=events,
         clock=g.clock,
         ptu_limits_rad=(-2.77, 2.77, -0.81, 0.52),
+        scanner=SimpleNamespace(active=None),  # no scan running
     )
 
 
