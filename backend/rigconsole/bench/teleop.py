@@ -15,7 +15,6 @@ import contextlib
 import json
 import math
 import secrets
-import socket
 import tempfile
 import threading
 import time
@@ -24,38 +23,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import uvicorn
 
-from rigconsole.app import create_app
+from rigconsole.bench.live import free_port, live_server
 from rigconsole.control.loop import LoopSnapshot
 from rigconsole.settings import Settings
 
 COMMAND_HZ = 60.0
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-@contextlib.contextmanager
-def _server(settings: Settings) -> Iterator[tuple[str, Any]]:
-    app = create_app(settings)
-    config = uvicorn.Config(app, host="127.0.0.1", port=settings.port, log_level="warning")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 60
-    while not server.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("console did not start")
-        time.sleep(0.05)
-    try:
-        yield f"127.0.0.1:{settings.port}", app
-    finally:
-        server.should_exit = True
-        thread.join(timeout=15)
 
 
 class _Stamps:
@@ -160,7 +133,7 @@ def _settings() -> Settings:
     return Settings(
         operator_token=secrets.token_urlsafe(18),
         supervisor_token=secrets.token_urlsafe(18),
-        port=_free_port(),
+        port=free_port(),
         viser_port=0,
         db_path=str(tmp / "events.db"),
         time_scale=5.0,  # real-ish time for the arm; homing then takes 4 s
@@ -204,7 +177,8 @@ def _latency(client: _Client, stamps: _Stamps, rig: Any, duration_s: float) -> d
 
 def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
     settings = _settings()
-    with _server(settings) as (host, app):
+    with live_server(settings) as (base_url, app):
+        host = base_url.removeprefix("http://")
         rig = app.state.rig
         _prepare(rig)
         stamps = _Stamps()

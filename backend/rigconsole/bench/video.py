@@ -20,7 +20,6 @@ import asyncio
 import contextlib
 import logging
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -33,6 +32,7 @@ from typing import Any
 import httpx
 import numpy as np
 
+from rigconsole.bench.live import free_port
 from rigconsole.video.receiver import StereoReceiver
 
 OPERATOR = "bench-operator-token-0123456789"
@@ -45,12 +45,6 @@ OLD_LATENCY_MS_MIN = 1000.0
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _cpu_s(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime + stime
@@ -58,7 +52,7 @@ def _cpu_s(pid: int) -> float:
 
 @contextlib.contextmanager
 def _console(tmp: Path, *, fanout: bool = True) -> Iterator[tuple[str, int]]:
-    port = _free_port()
+    port = free_port()
     cfg = tmp / f"video-{fanout}.toml"
     cfg.write_text(f"[video]\nfanout = {'true' if fanout else 'false'}\n")
     env = {

@@ -18,7 +18,6 @@ from __future__ import annotations
 import asyncio
 import multiprocessing
 import secrets
-import socket
 import statistics
 import tempfile
 import threading
@@ -29,16 +28,11 @@ from typing import Any
 
 import numpy as np
 
+from rigconsole.bench.live import free_port
 from rigconsole.bench.viz_client import first_scene_s, run_viewers
 from rigconsole.control.commands import Mode
 
 SIZES = (10_000, 100_000, 1_000_000)
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class _Console:
@@ -51,7 +45,7 @@ class _Console:
         from rigconsole.settings import Settings
 
         self.token = secrets.token_urlsafe(24)
-        self.port = _free_port()
+        self.port = free_port()
         settings = Settings(
             operator_token=secrets.token_urlsafe(24), supervisor_token=self.token,
             db_path=str(tmp / "bench.db"), time_scale=1.0, port=self.port, viser_port=0,

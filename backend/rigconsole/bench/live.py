@@ -1,0 +1,44 @@
+"""The console on loopback, in this process: for benchmarks and tests that need a real server."""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import uvicorn
+
+from rigconsole.app import create_app
+from rigconsole.settings import Settings
+
+
+def free_port() -> int:
+    """A free TCP port on 127.0.0.1 (there is a small race until it is bound again)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def live_server(settings: Settings, *, timeout_s: float = 60.0) -> Iterator[tuple[str, Any]]:
+    """Run the console with uvicorn on 127.0.0.1 in a thread; yields (base_url, app).
+
+    ``settings.port`` 0 picks a free port."""
+    port = settings.port or free_port()
+    app = create_app(settings.model_copy(update={"port": port}))
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, name="live-console", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + timeout_s
+    while not server.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            raise RuntimeError("console server did not start")
+        time.sleep(0.05)
+    try:
+        yield f"http://127.0.0.1:{port}", app
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15)
