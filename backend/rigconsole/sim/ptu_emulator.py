@@ -28,9 +28,10 @@ import re
 import threading
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from rigconsole.clock import Clock
+from rigconsole.sim.ptu_motion import Plan, Segment, clamp
 
 _TOKEN = re.compile(r"([A-Z]+)(.*)")
 _INT = re.compile(r"[-+]?\d+")
@@ -42,113 +43,6 @@ _POWER_WORDS = {"R": "REGULAR", "H": "HIGH", "L": "LOW", "O": "OFF"}
 
 class _CommandError(Exception):
     """A command the unit refuses; the message is the text after ``! ``."""
-
-
-@dataclass(frozen=True)
-class _Segment:
-    """Constant acceleration from ``t0_s``: position ``p0``, velocity ``v0``, for ``dur_s``."""
-
-    t0_s: float
-    p0: float
-    v0: float
-    a: float
-    dur_s: float
-
-    def at(self, t_s: float) -> tuple[float, float]:
-        tau = min(max(t_s - self.t0_s, 0.0), self.dur_s)
-        return self.p0 + self.v0 * tau + 0.5 * self.a * tau * tau, self.v0 + self.a * tau
-
-
-class _Plan:
-    """Builds a stepper motion profile from a state (t, p, v) with base speed and acceleration."""
-
-    def __init__(self, t_s: float, p: float, v: float, base: float, accel: float) -> None:
-        self.t_s, self.p, self.v = t_s, p, v
-        self.base, self.accel = base, accel
-        self.segments: list[_Segment] = []
-
-    def _segment(self, a: float, dur_s: float) -> None:
-        if dur_s <= 0:
-            return
-        self.segments.append(_Segment(self.t_s, self.p, self.v, a, dur_s))
-        self.p += self.v * dur_s + 0.5 * a * dur_s * dur_s
-        self.v += a * dur_s
-        self.t_s += dur_s
-
-    def _ramp(self, w: float) -> None:
-        self._segment(math.copysign(self.accel, w - self.v), abs(w - self.v) / self.accel)
-        self.v = w
-
-    def change_speed(self, w: float) -> None:
-        """Go to signed velocity ``w``: instant below the base speed, ramped above it."""
-        v = self.v
-        if v * w < 0:
-            self.change_speed(0.0)
-            self.change_speed(w)
-            return
-        sign = math.copysign(1.0, w if w != 0 else v)
-        u, x = abs(v), abs(w)
-        if u < x:
-            self.v = sign * max(u, min(x, self.base))
-            if x > abs(self.v):
-                self._ramp(sign * x)
-        elif u > x:
-            if u > self.base:
-                self._ramp(sign * max(x, self.base))
-            self.v = w
-
-    def _stop_distance(self) -> float:
-        return max(self.v * self.v - self.base * self.base, 0.0) / (2 * self.accel)
-
-    def move_to(self, target: float, vmax: float) -> None:
-        """Trapezoid (or triangle) to ``target`` at most ``vmax``, from the current state."""
-        d = target - self.p
-        if self.v != 0 and (self.v * d <= 0 or self._stop_distance() > abs(d) + _EPS):
-            self.change_speed(0.0)  # reverse or overshoot: stop first, then come back
-            d = target - self.p
-        if abs(d) < _EPS or vmax <= 0:
-            self.change_speed(0.0)
-            return
-        lo, b2 = max(abs(self.v), self.base), self.base**2
-        vc = vmax
-        if vmax > lo and (2 * vmax**2 - lo**2 - b2) / (2 * self.accel) > abs(d):
-            vc = math.sqrt((2 * self.accel * abs(d) + lo**2 + b2) / 2)
-        self.change_speed(math.copysign(vc, d))
-        cruise = abs(target - self.p) - self._stop_distance()
-        self._segment(0.0, cruise / abs(self.v))
-        self.change_speed(0.0)
-        self.p = target
-
-    def finish(self, snap: bool = False) -> list[_Segment]:
-        p = float(round(self.p)) if snap and self.v == 0 else self.p
-        return [*self.segments, _Segment(self.t_s, p, self.v, 0.0, math.inf)]
-
-
-def _first_exit(seg: _Segment, lo: float, hi: float) -> tuple[float, float] | None:
-    """(time into ``seg``, bound) where it first leaves [lo, hi] moving outward, if it does."""
-    hits: list[tuple[float, float]] = []
-    for bound, outward in ((hi, 1.0), (lo, -1.0)):
-        c = seg.p0 - bound
-        if abs(seg.a) < _EPS:
-            roots = [-c / seg.v0] if seg.v0 != 0 else []
-        else:
-            disc = seg.v0 * seg.v0 - 2 * seg.a * c
-            roots = [] if disc < 0 else [(-seg.v0 + s * math.sqrt(disc)) / seg.a for s in (-1, 1)]
-        for tau in roots:
-            if -_EPS <= tau <= seg.dur_s and (seg.v0 + seg.a * tau) * outward > 0:
-                hits.append((max(tau, 0.0), bound))
-    return min(hits) if hits else None
-
-
-def _clamp(segs: list[_Segment], lo: float, hi: float) -> tuple[list[_Segment], float | None]:
-    """Cut the profile where it leaves [lo, hi]; the axis rests at the bound from then on."""
-    for i, seg in enumerate(segs):
-        hit = _first_exit(seg, lo, hi)
-        if hit is not None:
-            tau, bound = hit
-            rest = _Segment(seg.t0_s + tau, bound, 0.0, 0.0, math.inf)
-            return [*segs[:i], replace(seg, dur_s=tau), rest], seg.t0_s + tau
-    return segs, None
 
 
 @dataclass
@@ -178,7 +72,7 @@ class _Axis:
         self.power = {"H": "R", "M": "R"}
 
     def rest_at(self, p: float, t_s: float) -> None:
-        self.segments = [_Segment(t_s, p, 0.0, 0.0, math.inf)]
+        self.segments = [Segment(t_s, p, 0.0, 0.0, math.inf)]
         self.target, self.velocity, self.velocity_goal = round(p), 0, False
         self.pending: int | None = None
         self.hit_at_s: float | None = None
@@ -371,15 +265,15 @@ class PtuD46Emulator:
 
     # ---- motion -------------------------------------------------------------------------------
 
-    def _plan(self, axis: _Axis) -> _Plan:
+    def _plan(self, axis: _Axis) -> Plan:
         now = self._clock.now()
         cfg = self._settings.axes[axis.letter]
-        return _Plan(now, *axis.state(now), float(cfg.base), float(cfg.accel))
+        return Plan(now, *axis.state(now), float(cfg.base), float(cfg.accel))
 
-    def _install(self, axis: _Axis, segments: list[_Segment]) -> None:
+    def _install(self, axis: _Axis, segments: list[Segment]) -> None:
         soft = self._settings.limits and axis.velocity_goal
         margin = 0 if soft else self.hard_stop_margin
-        segments, hit_s = _clamp(segments, axis.lo - margin, axis.hi + margin)
+        segments, hit_s = clamp(segments, axis.lo - margin, axis.hi + margin)
         axis.segments, axis.hit_at_s = segments, None if soft else hit_s
 
     def _start_move(self, axis: _Axis, target: int) -> None:
@@ -428,7 +322,7 @@ class PtuD46Emulator:
         axes, duration_s = [self._axes[letter] for letter in letters], 0.0
         for axis in axes:
             cfg = self._settings.axes[axis.letter]
-            plan = _Plan(0.0, axis.state(self._clock.now())[0], 0.0, cfg.base, cfg.accel)
+            plan = Plan(0.0, axis.state(self._clock.now())[0], 0.0, cfg.base, cfg.accel)
             for target in (axis.hi, axis.lo, 0):
                 plan.move_to(float(target), float(cfg.speed))
             duration_s += plan.t_s
