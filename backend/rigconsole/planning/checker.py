@@ -23,7 +23,15 @@ from numpy.typing import NDArray
 
 from rigconsole.collision import CapsuleModel, CollisionWorld
 from rigconsole.config import ArmConfig
-from rigconsole.planning.kernels import segments_kernel, self_clear_kernel, self_clearance_kernel
+from rigconsole.planning.kernels import (
+    EDGE_COARSE,
+    EDGE_FORWARD,
+    alpha_trig_kernel,
+    edge_kernel,
+    segments_kernel,
+    self_clear_kernel,
+    self_clearance_kernel,
+)
 
 F64 = NDArray[np.float64]
 Bools = NDArray[np.bool_]
@@ -61,7 +69,13 @@ class Margins:
 
 
 class StateChecker:
-    """Validity of configurations and edges against one :class:`CollisionWorld` snapshot."""
+    """Validity of configurations and edges against one :class:`CollisionWorld` snapshot.
+
+    Edges go through one compiled call each (``fast``, kernels.edge_kernel), which gives the
+    same answers as checking every sample with :meth:`valid` (``edge_*_reference``, kept as
+    the reference the tests compare against). The compiled path writes into this checker's
+    scratch arrays: use one checker per thread.
+    """
 
     def __init__(
         self,
@@ -70,7 +84,10 @@ class StateChecker:
         world: CollisionWorld,
         margins: Margins,
         resolution_m: float,
+        *,
+        fast: bool = True,
     ) -> None:
+        self.fast = fast  # False: every edge through :meth:`valid` (the reference)
         self.capsules = capsules
         self.world = world
         self.margins = margins
@@ -85,6 +102,22 @@ class StateChecker:
         self._mask = capsules.world_mask
         self._pairs = np.ascontiguousarray(capsules.self_pairs)
         self.states_checked = 0
+        self._qmin = np.ascontiguousarray(self.q_min_rad, dtype=np.float64)
+        self._qmax = np.ascontiguousarray(self.q_max_rad, dtype=np.float64)
+        self._link = np.ascontiguousarray(capsules.link, dtype=np.int64)
+        self._p0l = np.ascontiguousarray(capsules.p0_link_m, dtype=np.float64)
+        self._p1l = np.ascontiguousarray(capsules.p1_link_m, dtype=np.float64)
+        self._radius_c = np.ascontiguousarray(self._radius, dtype=np.float64).copy()
+        self._mask_c = np.ascontiguousarray(self._mask, dtype=np.bool_).copy()
+        self._qbuf = np.empty((1, 5))
+        self._frames = np.empty((6, 3, 4))
+        self._mid = np.empty((capsules.n_capsules, 3))
+        self._half = np.empty(capsules.n_capsules)
+        self._ca, self._sa = np.empty(5), np.empty(5)
+        alpha_trig_kernel(self._alpha, self._ca, self._sa)
+        self._p0buf = np.empty((1, capsules.n_capsules, 3))
+        self._p1buf = np.empty((1, capsules.n_capsules, 3))
+        self._okbuf = np.empty(1, dtype=np.bool_)
 
     # ---- geometry ---------------------------------------------------------------------------
     def segments(self, q_rad: F64) -> tuple[F64, F64]:
@@ -138,24 +171,92 @@ class StateChecker:
         result: Bools = ok & self_ok
         return result
 
+    def edge_count(self, qa: F64, qb: F64) -> int:
+        """n: the edge qa -> qb is checked at n + 1 equally spaced states (ends included)."""
+        return max(1, math.ceil(float(self.travel_m(qb - qa)) / self.resolution_m))
+
     def edge_samples(self, qa: F64, qb: F64) -> F64:
         """States along qa -> qb, no capsule point moving more than the resolution between two
         neighbours; both ends included: (n + 1, 5)."""
-        n = max(1, math.ceil(float(self.travel_m(qb - qa)) / self.resolution_m))
+        n = self.edge_count(qa, qb)
         t = np.arange(0, n + 1)[:, None] / n
         out: F64 = qa + (qb - qa) * t
         return out
 
-    def edge_free(self, qa: F64, qb: F64) -> bool:
-        """The whole straight edge keeps the margins."""
-        return bool(np.all(self.valid(self.edge_samples(qa, qb))))
+    def _edge(self, qa: F64, qb: F64, n: int, mode: int) -> int:
+        """The compiled whole-edge check (the same test as :meth:`valid` with slack, on the
+        same samples as :meth:`edge_samples`): the invalid sample it found, or n + 1."""
+        grid = self.world.grid
+        floor = self.world.floor_z_m
+        bad, checked = edge_kernel(
+            np.ascontiguousarray(qa, dtype=np.float64),
+            np.ascontiguousarray(qb, dtype=np.float64),
+            n,
+            mode,
+            self._qmin,
+            self._qmax,
+            self._a,
+            self._ca,
+            self._sa,
+            self._d,
+            self._link,
+            self._p0l,
+            self._p1l,
+            self._radius_c,
+            self._mask_c,
+            self._pairs,
+            float(self.margins.world_m + self.resolution_m / 2),
+            float(self.margins.self_m + self.resolution_m),
+            grid.points_m,
+            grid.fnodes,
+            grid.inodes,
+            grid._scratch(),
+            -math.inf if floor is None else float(floor),
+            self._qbuf,
+            self._frames,
+            self._p0buf,
+            self._p1buf,
+            self._okbuf,
+            self._mid,
+            self._half,
+        )
+        self.states_checked += int(checked)
+        return int(bad)
 
-    def edge_reach(self, qa: F64, qb: F64, *, chunk: int = 24) -> tuple[int, F64]:
+    def edge_free(self, qa: F64, qb: F64) -> bool:
+        """The whole straight edge keeps the margins (coarse-to-fine, exits at a failure)."""
+        if not self.fast:
+            return self.edge_free_reference(qa, qb)
+        n = self.edge_count(qa, qb)
+        return self._edge(qa, qb, n, EDGE_COARSE) > n
+
+    def edge_reach(self, qa: F64, qb: F64) -> tuple[int, F64]:
         """How far along qa -> qb stays valid: (number of valid leading samples, samples).
 
-        Checks in batches of ``chunk`` states from qa, stopping at the first batch that fails:
-        a long "connect" edge usually fails early, and need not be checked to its end.
+        Checks from qa, stopping at the first invalid sample: a long "connect" edge usually
+        fails early, and need not be checked to its end.
         """
+        if not self.fast:
+            return self.edge_reach_reference(qa, qb)
+        n_ok, _ = self.edge_reach_count(qa, qb)
+        return n_ok, self.edge_samples(qa, qb)
+
+    def edge_reach_count(self, qa: F64, qb: F64) -> tuple[int, int]:
+        """:meth:`edge_reach` without building the samples: (valid leading samples, n); sample
+        k is ``qa + (qb - qa) * (k / n)``, the same numbers as ``edge_samples(qa, qb)[k]``."""
+        if not self.fast:
+            n_ok, samples = self.edge_reach_reference(qa, qb)
+            return n_ok, len(samples) - 1
+        n = self.edge_count(qa, qb)
+        return min(self._edge(qa, qb, n, EDGE_FORWARD), n + 1), n
+
+    # ---- the reference: every edge through valid() ------------------------------------------
+    def edge_free_reference(self, qa: F64, qb: F64) -> bool:
+        """:meth:`edge_free` through :meth:`valid` on every sample at once."""
+        return bool(np.all(self.valid(self.edge_samples(qa, qb))))
+
+    def edge_reach_reference(self, qa: F64, qb: F64, *, chunk: int = 24) -> tuple[int, F64]:
+        """:meth:`edge_reach` through :meth:`valid`, in batches of ``chunk`` states from qa."""
         samples = self.edge_samples(qa, qb)
         for start in range(0, len(samples), chunk):
             ok = self.valid(samples[start : start + chunk])

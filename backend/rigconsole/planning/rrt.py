@@ -2,8 +2,9 @@
 
 Kuffner & LaValle's RRT-Connect: two trees, one from the start and one from the goal; each
 round one tree extends a step towards a random configuration and the other tries to connect to
-the new node. "Connect" here checks the whole straight edge in one batched call (every sample
-at once, see checker.py) and keeps the valid prefix, instead of one state per call.
+the new node. "Connect" checks the whole straight edge in one compiled call (checker.py: every
+sample from the near end, stopping at the first invalid one) and keeps the valid prefix,
+instead of one state per call.
 
 Distances are the capsule-travel bound ``travel_m`` (metres a capsule point can move), so the
 step size and the edge resolution are in the same unit. The first thing tried is the straight
@@ -156,13 +157,15 @@ def _extend(
     if dist < 1e-12:
         return near
     target = q_to if (connect or dist <= step_m) else q_near + (q_to - q_near) * (step_m / dist)
-    n_ok, samples = checker.edge_reach(q_near, target)
+    n_ok, n = checker.edge_reach_count(q_near, target)
     if n_ok <= 1:  # sample 0 is q_near itself
         return -1
-    if n_ok == len(samples):
+    if n_ok == n + 1:
         return _add(tree, target, near, checker, step_m, connect, q_near)
-    # keep the valid prefix (connect), in steps no longer than step_m
-    return _add(tree, samples[n_ok - 1], near, checker, step_m, connect, q_near)
+    # keep the valid prefix (connect), in steps no longer than step_m: the last valid sample
+    # (exactly checker.edge_samples(q_near, target)[n_ok - 1])
+    last = q_near + (target - q_near) * ((n_ok - 1) / n)
+    return _add(tree, last, near, checker, step_m, connect, q_near)
 
 
 def _add(

@@ -94,6 +94,7 @@ class PlanService:
         )
         checker.valid(np.zeros((2, 5)))
         checker.self_clearance(np.zeros((1, 5)))
+        checker.edge_free(np.zeros(5), np.full(5, 0.01))  # the compiled whole-edge check
 
     def _margins(self) -> Margins:
         return margins_for(self.rig.cfg.guard, self.rig.cfg.planning)
