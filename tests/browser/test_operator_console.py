@@ -78,6 +78,8 @@ def test_page_loads_with_an_operator_token_and_takes_control(server: str, browse
     page = open_console(browser, server)
     try:
         page.wait_for_function("window.__console.ui.lease.you_hold === true")
+        page.wait_for_function("!document.querySelector('[data-action=main_scan]').disabled")
+        page.wait_for_function("document.querySelector('#st-rig').innerText.includes('homed')")
         assert page.inner_text("#conn") == "connected"
         assert page.inner_text("#role") == "operator"
         assert page.is_enabled("[data-action=main_scan]") and page.is_enabled("#stop")
@@ -147,6 +149,8 @@ def test_closing_the_page_stops_the_arm_and_passes_the_lease(server: str, browse
         wait_for(lambda: at_rest(http), timeout_s=5, period_s=0.005)
         assert time.monotonic() - t_close < 1.5  # ws close -> stop; the watchdog backs it up
         b.wait_for_function("window.__console.ui.lease.you_hold === true")
+        # the controls are re-enabled on the next render after the lease passes
+        b.wait_for_function("!document.querySelector('[data-action=home]').disabled")
         assert b.is_enabled("[data-action=home]")
         kinds = [e["kind"] for e in http.get("/api/events?limit=1000").json()["events"]]
         assert "teleop_disconnect" in kinds and "lease_request" in kinds
