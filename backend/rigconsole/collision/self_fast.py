@@ -1,8 +1,7 @@
-"""Compiled self-clearance for many configurations at once (the guard's swept check).
+"""Compiled exact segment-segment distance and self-clearance for many configurations at once
+(the guard's swept check; the planner's fused edge kernel calls the same ``seg_seg``).
 
-The same five-candidate exact segment distance as :func:`capsules.segment_segment_distance`
-(the numpy reference, which the tests compare against): the unconstrained critical point when
-it is unique and inside the unit square, else the four end-point-to-segment distances.
+The numpy reference is :func:`capsules.segment_segment_distance`; the tests compare both.
 """
 
 from __future__ import annotations
@@ -21,44 +20,51 @@ _jit: Any = numba.njit(cache=True, nogil=True, error_model="numpy")
 _DEGENERATE_M2 = 1e-24
 
 
-@_jit
-def _point_segment(px, py, pz, ax, ay, az, bx, by, bz):  # type: ignore[no-untyped-def]
-    dx, dy, dz = bx - ax, by - ay, bz - az
-    dd = dx * dx + dy * dy + dz * dz
-    wx, wy, wz = px - ax, py - ay, pz - az
-    t = 0.0
-    if dd > _DEGENERATE_M2:
-        t = min(1.0, max(0.0, (wx * dx + wy * dy + wz * dz) / dd))
-    ex, ey, ez = wx - t * dx, wy - t * dy, wz - t * dz
+def seg_seg_py(
+    px: float,
+    py: float,
+    pz: float,
+    qx: float,
+    qy: float,
+    qz: float,
+    rx: float,
+    ry: float,
+    rz: float,
+    sx: float,
+    sy: float,
+    sz: float,
+) -> float:
+    """Distance between segments p..q and r..s (Ericson, Real-Time Collision Detection 5.1.9)."""
+    d1x, d1y, d1z = qx - px, qy - py, qz - pz
+    d2x, d2y, d2z = sx - rx, sy - ry, sz - rz
+    wx, wy, wz = px - rx, py - ry, pz - rz
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * wx + d2y * wy + d2z * wz
+    if a <= _DEGENERATE_M2 and e <= _DEGENERATE_M2:
+        s, t = 0.0, 0.0
+    elif a <= _DEGENERATE_M2:
+        s, t = 0.0, min(max(f / e, 0.0), 1.0)
+    else:
+        c = d1x * wx + d1y * wy + d1z * wz
+        if e <= _DEGENERATE_M2:
+            s, t = min(max(-c / a, 0.0), 1.0), 0.0
+        else:
+            b = d1x * d2x + d1y * d2y + d1z * d2z
+            den = a * e - b * b
+            s = min(max((b * f - c * e) / den, 0.0), 1.0) if den > 1e-18 else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                t, s = 0.0, min(max(-c / a, 0.0), 1.0)
+            elif t > 1.0:
+                t, s = 1.0, min(max((b - c) / a, 0.0), 1.0)
+    ex = wx + d1x * s - d2x * t
+    ey = wy + d1y * s - d2y * t
+    ez = wz + d1z * s - d2z * t
     return math.sqrt(ex * ex + ey * ey + ez * ez)
 
 
-@_jit
-def _segment_segment(a0, a1, b0, b1):  # type: ignore[no-untyped-def]
-    best = min(
-        _point_segment(a0[0], a0[1], a0[2], b0[0], b0[1], b0[2], b1[0], b1[1], b1[2]),
-        _point_segment(a1[0], a1[1], a1[2], b0[0], b0[1], b0[2], b1[0], b1[1], b1[2]),
-        _point_segment(b0[0], b0[1], b0[2], a0[0], a0[1], a0[2], a1[0], a1[1], a1[2]),
-        _point_segment(b1[0], b1[1], b1[2], a0[0], a0[1], a0[2], a1[0], a1[1], a1[2]),
-    )
-    d1 = a1 - a0
-    d2 = b1 - b0
-    r = a0 - b0
-    a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
-    e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
-    b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
-    c = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2]
-    f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2]
-    det = a * e - b * b
-    if det > 1e-12 * max(a * e, _DEGENERATE_M2):
-        u = (b * f - c * e) / det
-        v = (a * f - b * c) / det
-        if 0.0 < u < 1.0 and 0.0 < v < 1.0:
-            gx = r[0] + u * d1[0] - v * d2[0]
-            gy = r[1] + u * d1[1] - v * d2[1]
-            gz = r[2] + u * d1[2] - v * d2[2]
-            best = min(best, math.sqrt(gx * gx + gy * gy + gz * gz))
-    return best
+seg_seg = _jit(seg_seg_py)
 
 
 @_jit
@@ -68,7 +74,11 @@ def _self_clearance(p0, p1, radius, pairs, out_c, out_k):  # type: ignore[no-unt
         arg = -1
         for k in range(pairs.shape[0]):
             i, j = pairs[k, 0], pairs[k, 1]
-            c = _segment_segment(p0[s, i], p1[s, i], p0[s, j], p1[s, j]) - radius[i] - radius[j]
+            a0, a1, b0, b1 = p0[s, i], p1[s, i], p0[s, j], p1[s, j]
+            d = seg_seg(
+                a0[0], a0[1], a0[2], a1[0], a1[1], a1[2], b0[0], b0[1], b0[2], b1[0], b1[1], b1[2]
+            )
+            c = d - radius[i] - radius[j]
             if c < best:
                 best, arg = c, k
         out_c[s] = best

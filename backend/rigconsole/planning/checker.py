@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rigconsole.collision import CapsuleModel, CollisionWorld
+from rigconsole.collision.self_fast import self_clearance_batch
 from rigconsole.config import ArmConfig
 from rigconsole.planning.kernels import (
     EDGE_COARSE,
@@ -30,7 +31,6 @@ from rigconsole.planning.kernels import (
     edge_kernel,
     segments_kernel,
     self_clear_kernel,
-    self_clearance_kernel,
 )
 
 F64 = NDArray[np.float64]
@@ -146,9 +146,7 @@ class StateChecker:
 
     def self_clearance(self, q_rad: F64) -> F64:
         p0, p1 = self.segments(q_rad)
-        out = np.empty(p0.shape[0])
-        self_clearance_kernel(p0, p1, self._radius, self._pairs, out)
-        return out
+        return self_clearance_batch(p0, p1, self._radius, self._pairs)[0]
 
     # ---- validity ---------------------------------------------------------------------------
     def valid(self, q_rad: F64, *, slack: bool = True) -> Bools:

@@ -16,13 +16,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rigconsole.collision.clearance import _clear_batch as _world_clear_batch
+from rigconsole.collision.self_fast import seg_seg as _seg_seg
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 Bools = NDArray[np.bool_]
 
 _jit: Any = numba.njit(cache=True, nogil=True, error_model="numpy")
-_DEGENERATE_M2 = 1e-24
 _SPHERE_SPARE_M = 1e-9  # rounding allowance of the bounding-sphere shortcut (coordinates ~1 m)
 
 
@@ -86,74 +86,6 @@ def _segments_into_py(
                 )
 
 
-def _seg_seg_py(
-    px: float,
-    py: float,
-    pz: float,
-    qx: float,
-    qy: float,
-    qz: float,
-    rx: float,
-    ry: float,
-    rz: float,
-    sx: float,
-    sy: float,
-    sz: float,
-) -> float:
-    """Distance between segments p..q and r..s (Ericson, Real-Time Collision Detection 5.1.9)."""
-    d1x, d1y, d1z = qx - px, qy - py, qz - pz
-    d2x, d2y, d2z = sx - rx, sy - ry, sz - rz
-    wx, wy, wz = px - rx, py - ry, pz - rz
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    f = d2x * wx + d2y * wy + d2z * wz
-    if a <= _DEGENERATE_M2 and e <= _DEGENERATE_M2:
-        s, t = 0.0, 0.0
-    elif a <= _DEGENERATE_M2:
-        s, t = 0.0, min(max(f / e, 0.0), 1.0)
-    else:
-        c = d1x * wx + d1y * wy + d1z * wz
-        if e <= _DEGENERATE_M2:
-            s, t = min(max(-c / a, 0.0), 1.0), 0.0
-        else:
-            b = d1x * d2x + d1y * d2y + d1z * d2z
-            den = a * e - b * b
-            s = min(max((b * f - c * e) / den, 0.0), 1.0) if den > 1e-18 else 0.0
-            t = (b * s + f) / e
-            if t < 0.0:
-                t, s = 0.0, min(max(-c / a, 0.0), 1.0)
-            elif t > 1.0:
-                t, s = 1.0, min(max((b - c) / a, 0.0), 1.0)
-    ex = wx + d1x * s - d2x * t
-    ey = wy + d1y * s - d2y * t
-    ez = wz + d1z * s - d2z * t
-    return math.sqrt(ex * ex + ey * ey + ez * ez)
-
-
-def _self_clearance_py(p0: F64, p1: F64, radius: F64, pairs: I64, out: F64) -> None:
-    """Minimum self clearance over ``pairs`` per configuration: (B, C, 3) x2 -> out (B,)."""
-    for b in range(p0.shape[0]):
-        best = math.inf
-        for k in range(pairs.shape[0]):
-            i, j = pairs[k, 0], pairs[k, 1]
-            dist = _seg_seg(
-                p0[b, i, 0],
-                p0[b, i, 1],
-                p0[b, i, 2],
-                p1[b, i, 0],
-                p1[b, i, 1],
-                p1[b, i, 2],
-                p0[b, j, 0],
-                p0[b, j, 1],
-                p0[b, j, 2],
-                p1[b, j, 0],
-                p1[b, j, 1],
-                p1[b, j, 2],
-            )
-            best = min(best, dist - radius[i] - radius[j])
-        out[b] = best
-
-
 def _self_clear_py(p0: F64, p1: F64, radius: F64, pairs: I64, margin: float, out: Bools) -> None:
     """out[b] = every pair's clearance exceeds margin (exits at the first that does not)."""
     for b in range(p0.shape[0]):
@@ -180,12 +112,10 @@ def _self_clear_py(p0: F64, p1: F64, radius: F64, pairs: I64, margin: float, out
         out[b] = ok
 
 
-_seg_seg = _jit(_seg_seg_py)
 _segments_into = _jit(_segments_into_py)
 _alpha_trig = _jit(_alpha_trig_py)
 alpha_trig_kernel = _alpha_trig
 segments_kernel = _jit(_segments_py)
-self_clearance_kernel = _jit(_self_clearance_py)
 self_clear_kernel = _jit(_self_clear_py)
 
 
