@@ -25,9 +25,9 @@ from rigconsole.api.routes import plans as plans_routes
 from rigconsole.api.routes import scans as scans_routes
 from rigconsole.api.routes import video as video_routes
 from rigconsole.api.state import build_state
-from rigconsole.clock import Clock, MonotonicClock, ScaledClock
+from rigconsole.api.state_hub import StateHub, TooManyClients
+from rigconsole.clock import MonotonicClock
 from rigconsole.config import ConsoleConfig, load_config
-from rigconsole.hardware.registry import build_devices
 from rigconsole.rig import RigService
 from rigconsole.settings import Settings
 from rigconsole.storage.db import Database, EventLog
@@ -36,7 +36,6 @@ from rigconsole.viz import proxy as viz_proxy
 from rigconsole.viz import start_viz
 
 log = logging.getLogger(__name__)
-STATE_STREAM_HZ = 30.0
 
 
 def effective_config(settings: Settings) -> ConsoleConfig:
@@ -49,13 +48,6 @@ def effective_config(settings: Settings) -> ConsoleConfig:
     return cfg.model_copy(update=updates) if updates else cfg
 
 
-def make_sim_clock(cfg: ConsoleConfig) -> Clock:
-    """The simulated devices' clock (homing, PTU motion, sensor timing), possibly faster than
-    real time. The servo loop always runs in real time: people and gamepads do."""
-    scale = cfg.sim.time_scale
-    return MonotonicClock() if scale == 1.0 else ScaledClock(scale)
-
-
 def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> FastAPI:
     settings, _ = settings.with_generated_tokens()
     cfg = config or effective_config(settings)
@@ -64,21 +56,23 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         db = Database(cfg.storage.db_path)
         events = EventLog(db)
-        devices = build_devices(cfg, make_sim_clock(cfg))
-        rig = RigService(cfg, devices, MonotonicClock(), events)
+        # starts the control core process (core/) and waits for its first state
+        rig = RigService(cfg, events, MonotonicClock())
         await asyncio.to_thread(rig.start)
         app.state.rig = rig
+        app.state.hub = StateHub(lambda: build_state(rig), cfg.teleop.state_rate_hz)
         # the 3D view: viser on 127.0.0.1:viser_port, reached through /viz/ (viz/proxy.py)
         viz = await asyncio.to_thread(
             start_viz, rig, enabled=settings.viz, port=settings.viser_port
         )
         app.state.viz = viz
         # stereo video over WebRTC (video/service.py); RIGCONSOLE_VIDEO=0 turns it off
-        video = await start_video(cfg, devices) if settings.video else None
+        video = await start_video(cfg, rig.sim_scene()) if settings.video else None
         app.state.video = rig.video = video
         try:
             yield
         finally:
+            await app.state.hub.close()
             if video is not None:
                 await video.close()
             if viz is not None:
@@ -122,19 +116,27 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
 
     @app.websocket("/ws/state")
     async def ws_state(ws: WebSocket) -> None:
-        """State out at 30 Hz to any valid token (operator or supervisor)."""
+        """State out at teleop.state_rate_hz (30 Hz) to any valid token."""
         token = token_from(ws.headers.get("authorization"), ws.query_params.get("token"))
         if app.state.auth.role_for(token) is None:
             await ws.close(code=4401, reason="a valid token is required")
             return
-        await ws.accept()
+        hub: StateHub = app.state.hub
         try:
-            while True:
-                # a worker thread: device locks (the sim arm's integration) never stall the loop
-                await ws.send_json(await asyncio.to_thread(build_state, app.state.rig))
-                await asyncio.sleep(1.0 / STATE_STREAM_HZ)
+            hub.admit("state", cfg.teleop.max_state_clients)
+        except TooManyClients as exc:
+            await ws.close(code=4429, reason=str(exc))
+            return
+        try:
+            await ws.accept()
+            frame = 0
+            while True:  # one shared frame, encoded once for every client (api/state_hub.py)
+                frame, text = await hub.next_frame(frame)
+                await ws.send_text(text)
         except (WebSocketDisconnect, RuntimeError):
             return
+        finally:
+            hub.leave("state")
 
     return app
 

@@ -217,6 +217,12 @@ class ServoConfig(_Frozen):
     stop_decel_fraction: Annotated[float, Field(gt=0, le=1)] = 1.0
     # pose moves (goto) settle when every joint is within this of the goal
     goto_tolerance_rad: Annotated[float, Field(gt=0, le=0.05)] = 0.002
+    # the control core stops the arm when the web process sends no heartbeat for this long
+    # (it stalled or died: the same as a lost operator link; control/loop.py's watchdog covers
+    # teleop commands, this covers REST jogs and plans, which hold longer)
+    web_link_timeout_s: Annotated[float, Field(gt=0, le=2.0)] = 0.5
+    # the web process sends its heartbeat this often
+    heartbeat_period_s: Annotated[float, Field(gt=0, le=0.5)] = 0.05
 
     @model_validator(mode="after")
     def _levels(self) -> ServoConfig:

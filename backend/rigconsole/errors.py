@@ -13,3 +13,16 @@ class BadRequest(ValueError):
     def __init__(self, message: str, *, field: str | None = None) -> None:
         super().__init__(message)
         self.field = field
+
+
+class Refused(Conflict):
+    """The motion arbiter (core/arbiter.py) refuses a request now, for a typed reason: HTTP 409
+    with ``error`` = :attr:`code` on REST, the same code on /ws/teleop."""
+
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+class CoreUnavailable(RuntimeError):
+    """The control core process is not running (died, restarting) or did not answer: HTTP 503."""

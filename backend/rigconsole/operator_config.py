@@ -47,6 +47,11 @@ class TeleopConfig(_Frozen):
     # by more than the deadband (the PTU's serial link is 9600 baud)
     head_rate_hz: Annotated[float, Field(gt=0, le=30)] = 10.0
     head_deadband_rad: Annotated[float, Field(ge=0, le=0.2)] = 0.01
+    # WebSocket clients per kind; one more is refused with close code 4429 and a reason
+    # (each costs the web process a task and a send per frame, never the control core)
+    max_state_clients: Annotated[int, Field(ge=1, le=10_000)] = 256
+    max_teleop_clients: Annotated[int, Field(ge=1, le=1_000)] = 16
+    max_viz_clients: Annotated[int, Field(ge=1, le=1_000)] = 32
 
 
 class Channel(_Frozen):

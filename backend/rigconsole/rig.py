@@ -1,258 +1,180 @@
-"""The rig as a service: devices, the servo loop, cached device readings, long operations
-(initialize, home) in worker threads, and the event log. The API talks only to this.
+"""The rig as the web process sees it: the control core (a separate process, core/) reached
+through :class:`~rigconsole.core.client.CoreClient`, plus what lives on the web side — the event
+log, the control lease, the planner's and the 3D view's copy of the collision world, the scan
+and plan services. Every motion request goes to the core, whose arbiter decides.
 """
 
 from __future__ import annotations
 
 import logging
-import threading
-import time
-from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from rigconsole.clock import Clock
+from rigconsole.clock import Clock, MonotonicClock, ScaledClock
 from rigconsole.collision import CapsuleModel, WorldHolder, WorldSettings
 from rigconsole.config import ConsoleConfig
-from rigconsole.control.commands import Mode, ServoStatus
-from rigconsole.control.guard import CollisionGuard
+from rigconsole.control.commands import Mode
 from rigconsole.control.lease import ControlLease
-from rigconsole.control.loop import LoopSnapshot, ServoLoop
-from rigconsole.errors import BadRequest, Conflict
-from rigconsole.hardware.errors import DeviceError
-from rigconsole.hardware.registry import Devices
+from rigconsole.control.loop import LoopSnapshot
+from rigconsole.core.client import CoreClient
+from rigconsole.core.ports import CorePtu, CoreRanges
+from rigconsole.core.state import CoreState
+from rigconsole.errors import BadRequest
+from rigconsole.hardware.protocols import F64
 from rigconsole.kinematics.arm import ArmKinematics
+from rigconsole.kinematics.head import base2head
 from rigconsole.mapping.scanner import ScanService
 from rigconsole.mapping.sensors import Calibration
 from rigconsole.planning.goals import Goal
 from rigconsole.planning.service import PlanService
+from rigconsole.sim.world import SimWorld
 from rigconsole.storage.db import EventLog
 from rigconsole.storage.scans import ScanStore
 from rigconsole.video.figures import VideoFigures
+from rigconsole.video.sources import SimScene
 from rigconsole.viz.null import NullViz, PlanView
 
 log = logging.getLogger(__name__)
 
-POLL_PERIOD_S = 0.1
-RECONNECT_PERIOD_S = 2.0
-
-
-@dataclass
-class DeviceReading:
-    value: Any = None
-    t_s: float = 0.0  # real (monotonic) time of the reading
-    fault: str | None = None
+Velocity = tuple[float, float, float, float, float]
 
 
 class RigService:
-    def __init__(
-        self, cfg: ConsoleConfig, devices: Devices, clock: Clock, events: EventLog
-    ) -> None:
+    def __init__(self, cfg: ConsoleConfig, events: EventLog, clock: Clock) -> None:
         self.cfg = cfg
-        self.devices = devices
-        self.clock = clock
         self.events = events
+        self.clock = clock
         self.kin = ArmKinematics(cfg.arm)
         self.capsules = CapsuleModel(cfg.arm, self.kin)
         g = cfg.guard
+        # the planner's and the 3D view's copy of the map (the core keeps the guard's own)
         self.world = WorldHolder(WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m))
-        self.guard = CollisionGuard(g, self.capsules, self.world, clock)
-        self.guard.add_listener(lambda kind, msg, data: events.post(kind, msg, data=data))
+        self.core = CoreClient(cfg, self._core_event)
         # one operator connection commands at a time (control/lease.py; /ws/teleop)
         self.lease = ControlLease(
             cfg.teleop, clock, lambda kind, msg, data: events.post(kind, msg, data=data)
         )
-        self.loop = ServoLoop(cfg.arm, cfg.servo, devices.arm, self.kin, clock, guard=self.guard)
-        self.loop.status_listeners.append(self._on_status)
-        if devices.sim is not None:
-            sim = devices.sim
-            self.loop.hooks.append(lambda snap: sim.observe(snap.measured_q_rad))
         self.calibrations = [Calibration(s.table_v, s.table_m) for s in cfg.rig.range.sensors]
-        self.ptu_reading = DeviceReading(value=(0.0, 0.0))
-        self.range_reading = DeviceReading(value=(0.0, 0.0))
-        self.ptu_limits_rad = (-2.77, 2.77, -0.81, 0.52)
-        self._ptu_lock = threading.Lock()
-        self._op_lock = threading.Lock()
-        self._operation: str | None = None
-        self._operation_error: str | None = None
-        self._stop = threading.Event()
-        self._poller = threading.Thread(target=self._poll, name="device-poller", daemon=True)
-        # scans (mapping/scanner.py) pace on the devices' clock: simulated time in simulation
-        scan_clock = devices.sim.clock if devices.sim is not None else clock
+        # the simulated world's true geometry, for the 3D view and the simulated cameras
+        self.sim_world = SimWorld(cfg.sim.world) if self.simulated else None
+        # scans pace on the devices' clock: simulated time in simulation (sim.time_scale)
+        scale = cfg.sim.time_scale if self.simulated else 1.0
+        scan_clock = MonotonicClock() if scale == 1.0 else ScaledClock(scale)
         self.scanner = ScanService(self, ScanStore(events.db), scan_clock)
-        # the 3D view (viz/service.py) once the app starts it; a no-op while it is off
-        self.viz: PlanView = NullViz()
-        # autonomous motion (planning/service.py): plans on its own worker thread
         self.plans = PlanService(self)
-        # stereo video (video/service.py) once the app starts it; None while it is off
+        self.viz: PlanView = NullViz()
         self.video: VideoFigures | None = None
+
+    def _core_event(self, kind: str, message: str, data: dict[str, Any], role: str) -> None:
+        self.events.post(kind, message, data=data, role=role or "system")
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:
-        compile_s = self.world.warmup()  # numba kernels compiled before the first tick
-        log.info("collision kernels ready in %.2f s", compile_s)
-        self.plans.start()  # the planner's kernels compile on its worker thread
-        self._connect_ptu()
-        self._connect_ranges()
-        self.loop.start()
-        self._poller.start()
-        self.scanner.load_map()  # the stored active map feeds the guard after a restart
         self.events.record("startup", "rigconsole started", data={"simulated": self.simulated})
+        self.core.start()  # its "core_ready" event follows once its kernels are warm
+        self.core.on_restart.append(self.scanner.refresh_map)  # a new core gets the map again
+        self.world.warmup()
+        self.plans.start()  # the planner's kernels compile on its worker thread (waited for)
+        self.scanner.load_map()  # the stored active map feeds the guard after a restart
 
     def close(self) -> None:
-        self._stop.set()
         self.scanner.close()
         self.plans.close()
-        self.loop.stop()
-        if self._poller.is_alive():
-            self._poller.join(timeout=2.0)
-        self.devices.ptu.stop()
-        self.devices.close()
+        self.core.close()
 
     @property
     def simulated(self) -> bool:
-        return self.devices.sim is not None
+        rig = self.cfg.rig
+        return "sim" in (rig.arm.driver, rig.ptu.driver, rig.range.driver)
 
-    def _connect_ptu(self) -> bool:
-        try:
-            self.devices.ptu.connect()
-            self.ptu_limits_rad = self.devices.ptu.limits_rad()
-            if self.ptu_reading.fault:
-                self.events.record("device_recovered", "PTU reconnected", data={"device": "ptu"})
-            self.ptu_reading.fault = None
-            return True
-        except DeviceError as exc:
-            self._device_fault(self.ptu_reading, "ptu", str(exc))
-            return False
+    # ---- state ---------------------------------------------------------------------------
+    def state(self) -> CoreState:
+        return self.core.state()
 
-    def _connect_ranges(self) -> bool:
-        try:
-            self.devices.ranges.connect()
-            if self.range_reading.fault:
-                self.events.record(
-                    "device_recovered", "range sensors reconnected", data={"device": "range"}
-                )
-            self.range_reading.fault = None
-            return True
-        except DeviceError as exc:
-            self._device_fault(self.range_reading, "range", str(exc))
-            return False
+    def snapshot(self) -> LoopSnapshot:
+        return self.core.state().loop
 
-    def _device_fault(self, reading: DeviceReading, device: str, message: str) -> None:
-        if reading.fault is None:
-            log.error("%s fault: %s", device, message)
-            self.events.record("device_fault", message, data={"device": device})
-        reading.fault = message
-
-    def _poll(self) -> None:
-        last_retry = 0.0
-        while not self._stop.wait(POLL_PERIOD_S):
-            now = time.monotonic()
-            retry = now - last_retry > RECONNECT_PERIOD_S
-            self._poll_ptu(retry)
-            self._poll_ranges(retry)
-            if retry:
-                last_retry = now
-
-    def _poll_ptu(self, retry: bool) -> None:
-        if self.ptu_reading.fault and not (retry and self._connect_ptu()):
-            return
-        try:
-            with self._ptu_lock:
-                pos = self.devices.ptu.read_position()
-            self.ptu_reading.value, self.ptu_reading.t_s = pos, time.monotonic()
-        except DeviceError as exc:
-            self._device_fault(self.ptu_reading, "ptu", str(exc))
-
-    def _poll_ranges(self, retry: bool) -> None:
-        if self.range_reading.fault and not (retry and self._connect_ranges()):
-            return
-        try:
-            volts = self.devices.ranges.read_voltages()
-            self.range_reading.value, self.range_reading.t_s = volts, time.monotonic()
-        except DeviceError as exc:
-            self._device_fault(self.range_reading, "range", str(exc))
-
-    def _on_status(self, old: ServoStatus, new: ServoStatus, source: str | None) -> None:
-        # runs on the control thread: queue the events, never wait for the disk
-        if new is ServoStatus.STALE:
-            self.events.post(
-                "watchdog_stop", "command timed out; decelerating", data={"source": source}
-            )
-        elif new is ServoStatus.FAULT:
-            self.events.post("device_fault", "arm fault; stopped", data={"device": "arm"})
-
-    # ---- long operations -----------------------------------------------------------------
     @property
-    def operation(self) -> str | None:
-        return self._operation
+    def scan_hold(self) -> int | None:
+        """The scan the arbiter holds the arm and PTU for, as the core last published."""
+        return self.core.state().scan_hold
 
-    def _run_operation(self, name: str, role: str, fn: Callable[[], None]) -> None:
-        with self._op_lock:
-            if self._operation is not None:
-                raise Conflict(f"{self._operation} is running")
-            self._operation = name
-            self._operation_error = None
+    @property
+    def mode(self) -> Mode:
+        return self.core.state().loop.mode
 
-        def run() -> None:
-            try:
-                fn()
-                self.events.record(name, f"{name} complete", role=role)
-            except DeviceError as exc:
-                self._operation_error = str(exc)
-                self.events.record("device_fault", f"{name} failed: {exc}", role=role)
-            finally:
-                self._operation = None
+    @property
+    def ptu_limits_rad(self) -> tuple[float, float, float, float]:
+        return self.core.state().ptu_limits_rad
 
-        threading.Thread(target=run, name=f"op-{name}", daemon=True).start()
+    def distances_m(self, voltages_v: tuple[float, ...]) -> list[float]:
+        """Calibrated distances; NaN where the reading is outside the sensor's range."""
+        out = []
+        for cal, v in zip(self.calibrations, voltages_v, strict=False):
+            d = cal.distance_m(v)
+            out.append(float("nan") if d is None else d)
+        return out
 
+    def sim_scene(self) -> SimScene | None:
+        """The simulated cameras' scene: the true world, the arm, and the head's true pose
+        from the core's state (the emulated PTU's position, the measured joints)."""
+        world = self.sim_world
+        if world is None:
+            return None
+
+        def head_pose() -> tuple[F64, F64]:
+            state = self.core.state()
+            q = np.asarray(state.loop.measured_q_rad, dtype=np.float64)
+            pan, tilt = state.sim.ptu_true_rad if state.sim is not None else state.ptu.value
+            return base2head(self.kin, q, pan, tilt, self.cfg.arm.ptu_mount), q
+
+        return SimScene(world, self.capsules, head_pose)
+
+    def ptu_port(self, source: str) -> CorePtu:
+        return CorePtu(self.core, source)
+
+    def range_port(self) -> CoreRanges:
+        return CoreRanges(self.core)
+
+    # ---- long operations (run in the core; state().busy shows them) ----------------------
     def initialize(self, role: str) -> None:
         self.events.record("initialize", "initialize requested", role=role)
-        self._run_operation("initialize", role, self.devices.arm.initialize)
+        self.core.call("initialize", role=role, sync_state=True)
 
     def home(self, role: str) -> None:
-        if not self.devices.arm.initialized:
-            raise Conflict("the arm is not initialized: POST /api/robot/initialize first")
-
-        def do_home() -> None:
-            self.loop.command_stop("home")
-            self.devices.arm.home()
-            self.loop.resync()
-
+        self.core.call("home", role=role, sync_state=True)
         self.events.record("home", "homing requested", role=role)
-        self._run_operation("home", role, do_home)
 
     # ---- motion --------------------------------------------------------------------------
-    def _require_ready(self) -> None:
-        arm = self.devices.arm
-        if arm.busy is not None:
-            raise Conflict(f"the arm is {arm.busy}")
-        if not arm.homed:
-            raise Conflict("the arm is not homed: POST /api/robot/home first")
-
-    def _require_no_scan(self) -> None:
-        if self.scanner.active is not None:
-            raise Conflict(f"scan {self.scanner.active} is running: the arm is held still")
-
-    def jog(
-        self, mode: Mode, velocity: tuple[float, float, float, float, float], duration_s: float
-    ) -> float:
-        self._require_ready()
-        self._require_no_scan()
+    def jog(self, mode: Mode, velocity: Velocity, duration_s: float) -> float:
         if duration_s > self.cfg.servo.max_jog_duration_s:
             raise BadRequest(
                 f"duration_s is at most {self.cfg.servo.max_jog_duration_s}", field="duration_s"
             )
-        cmd = self.loop.command_velocity(mode, velocity, hold_s=duration_s, source="api")
-        return cmd.expires_at_s
+        return float(self.velocity(mode, velocity, hold_s=duration_s, source="api"))
+
+    def velocity(
+        self, mode: Mode, velocity: Velocity, *, hold_s: float | None, source: str, seq: int = 0
+    ) -> float:
+        """A velocity command (REST jog: ``hold_s``; teleop: None, the watchdog timeout)."""
+        expires: float = self.core.call("velocity", mode=mode.value, velocity=velocity,
+                                        hold_s=hold_s, source=source, seq=seq)  # fmt: skip
+        return expires
+
+    def command_stop(self, source: str) -> None:
+        self.core.call("stop", source=source, sync_state=True)
+
+    def set_mode(self, mode: Mode) -> None:
+        self.core.call("set_mode", mode=mode.value, sync_state=True)
+
+    def set_speed_level(self, level: int) -> int:
+        got: int = self.core.call("set_speed_level", level=level, sync_state=True)
+        return got
 
     def goto(self, q_goal_rad: np.ndarray[Any, Any], label: str, role: str) -> dict[str, Any]:
         """Plan, then execute (planning/service.py): a collision-free path, under the guard.
         ``label`` names a pose when the goal is one. Returns the plan's summary."""
-        self._require_ready()
-        self._require_no_scan()
         try:
             self.kin.check_limits(q_goal_rad)
         except ValueError as exc:
@@ -268,42 +190,15 @@ class RigService:
         return plan
 
     def set_override(self, active: bool, role: str) -> None:
-        if active:
-            self._require_ready()
-        self.guard.set_override(active, by=role)
+        self.core.call("set_override", active=active, by=role, sync_state=True)
 
     def stop(self, role: str) -> None:
-        self.loop.command_stop(source="api")
+        self.command_stop("api")
         self.events.record("stop", "stop requested", role=role)
 
     def gripper(self, opening_m: float) -> float:
-        self._require_ready()
-        return self.devices.arm.set_gripper(opening_m)
+        sent: float = self.core.call("gripper", opening_m=opening_m, source="api")
+        return sent
 
-    # ---- PTU -----------------------------------------------------------------------------
-    def ptu_move(self, pan_rad: float, tilt_rad: float) -> tuple[float, float]:
-        pmin, pmax, tmin, tmax = self.ptu_limits_rad
-        if not pmin <= pan_rad <= pmax:
-            raise BadRequest(f"pan_rad must be within [{pmin:.3f}, {pmax:.3f}]", field="pan_rad")
-        if not tmin <= tilt_rad <= tmax:
-            raise BadRequest(f"tilt_rad must be within [{tmin:.3f}, {tmax:.3f}]", field="tilt_rad")
-        if self.ptu_reading.fault:
-            raise DeviceError("ptu", self.ptu_reading.fault)
-        with self._ptu_lock:
-            try:
-                return self.devices.ptu.move_to(pan_rad, tilt_rad)
-            except DeviceError as exc:
-                self._device_fault(self.ptu_reading, "ptu", str(exc))
-                raise
-
-    # ---- state ---------------------------------------------------------------------------
-    def distances_m(self, voltages_v: tuple[float, ...]) -> list[float]:
-        """Calibrated distances; NaN where the reading is outside the sensor's range."""
-        out = []
-        for cal, v in zip(self.calibrations, voltages_v, strict=False):
-            d = cal.distance_m(v)
-            out.append(float("nan") if d is None else d)
-        return out
-
-    def snapshot(self) -> LoopSnapshot:
-        return self.loop.snapshot()
+    def ptu_move(self, pan_rad: float, tilt_rad: float, source: str = "api") -> tuple[float, float]:
+        return self.ptu_port(source).move_to(pan_rad, tilt_rad)

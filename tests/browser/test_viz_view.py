@@ -46,9 +46,8 @@ def test_headless_chromium_renders_arm_and_cloud_and_follows_the_arm(tmp_path: P
     # time_scale 10: homing takes 2 s, and the simulated arm's integration stays cheap per tick
     with live_server(settings(tmp_path, time_scale=10.0)) as (base, app):
         rig, viz = app.state.rig, app.state.viz
-        sim = rig.devices.sim
         rng = np.random.default_rng(0)
-        cloud = sim.world.sample_surface_points(0.015, (0.2, -0.6, 0.01), (0.8, 0.6, 0.9), rng)
+        cloud = rig.sim_world.sample_surface_points(0.015, (0.2, -0.6, 0.01), (0.8, 0.6, 0.9), rng)
         rig.world.rebuild(cloud, map_id="browser-test")
         _ready_arm(base)
         with chromium() as ctx:

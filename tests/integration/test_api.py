@@ -93,7 +93,7 @@ def test_jog_before_homing_is_a_409_conflict(tmp_path: Path) -> None:
             json={"mode": "joint", "velocity": [0.5, 0, 0, 0, 0], "duration_s": 0.5},
         )
         assert r.status_code == 409
-        assert "not homed" in r.json()["detail"]
+        assert r.json()["error"] == "not_initialized"  # the arbiter's typed reason
         assert c.post("/api/robot/home", headers=OP).status_code == 409  # not initialized
         assert c.post("/api/robot/goto", headers=OP, json={"pose": "scan"}).status_code == 409
 
@@ -243,8 +243,7 @@ def test_a_silent_ptu_is_a_503_the_rig_stays_safe_and_the_driver_recovers(
     homed: TestClient,
 ) -> None:
     rig = homed.app.state.rig  # type: ignore[attr-defined]
-    emulator = rig.devices.sim.ptu_emulator
-    emulator.fail_silently(True)
+    rig.core.call("sim", action="ptu_silent", on=True)  # the emulated PTU stops answering
     try:
         r = homed.put("/api/ptu", headers=OP, json={"pan_rad": 0.2, "tilt_rad": 0.0})
         assert r.status_code == 503
@@ -258,7 +257,7 @@ def test_a_silent_ptu_is_a_503_the_rig_stays_safe_and_the_driver_recovers(
         )
         assert r.status_code == 200
     finally:
-        emulator.fail_silently(False)
+        rig.core.call("sim", action="ptu_silent", on=False)
     wait_for(lambda: state(homed)["ptu"]["fault"] is None, timeout_s=15)
     assert (
         homed.put("/api/ptu", headers=OP, json={"pan_rad": 0.1, "tilt_rad": 0.0}).status_code == 200

@@ -96,7 +96,7 @@ def test_a_main_scan_runs_through_rest_holds_the_arm_and_feeds_the_guard(
     # the wall at x = 0.60..0.64 m: the points lie on it
     pts = np.array(client.get(f"/api/scans/{scan_id}/points", headers=SUP).json()["points_m"])
     assert pts.shape == (done["point_count"], 3)
-    truth = rig.devices.sim.world.distance_to_surface(pts)
+    truth = rig.sim_world.distance_to_surface(pts)
     # (at 50x simulated speed a pty round trip lasts ~0.1 simulated s, so the PTU moves
     # between the position reads; the accuracy at real-time speed is the benchmark's)
     assert float(np.median(truth)) < 0.025
@@ -183,8 +183,6 @@ def test_cancel_ends_the_scan_cancelled_with_its_points(client: TestClient) -> N
 def test_a_scan_fails_if_the_arm_is_moved_by_a_path_that_bypasses_the_refusal(
     client: TestClient,
 ) -> None:
-    from rigconsole.control.commands import Mode
-
     rig = client.app.state.rig  # type: ignore[attr-defined]
     scan_id = client.post("/api/scans", headers=OP, json=LONG).json()["id"]
     wait_for(
@@ -195,7 +193,9 @@ def test_a_scan_fails_if_the_arm_is_moved_by_a_path_that_bypasses_the_refusal(
         timeout_s=30,
     )
     assert scan(client, scan_id)["status"] == "running", scan(client, scan_id)
-    rig.loop.command_velocity(Mode.JOINT, (0.0, 0.0, 0.0, 0.0, 0.5), hold_s=0.3, source="test")
+    # the simulated arm is pushed (no motion request would pass the arbiter's hold)
+    q = np.array(state(client)["robot"]["q_rad"]) + np.array([0, 0, 0, 0, 0.1])
+    rig.core.call("sim", action="place", q_rad=q)
     done = finished(client, scan_id)
     assert done["status"] == "failed" and "moved" in done["message"]
     settle(client)
@@ -205,7 +205,6 @@ def test_a_ptu_fault_mid_scan_fails_the_scan_keeps_its_points_and_the_driver_rec
     client: TestClient,
 ) -> None:
     rig = client.app.state.rig  # type: ignore[attr-defined]
-    emulator = rig.devices.sim.ptu_emulator
     q_before = np.array(state(client)["robot"]["setpoint_q_rad"])
     scan_id = client.post("/api/scans", headers=OP, json=LONG).json()["id"]
     wait_for(
@@ -216,7 +215,7 @@ def test_a_ptu_fault_mid_scan_fails_the_scan_keeps_its_points_and_the_driver_rec
         timeout_s=30,
     )
     assert scan(client, scan_id)["status"] == "running", scan(client, scan_id)
-    emulator.fail_silently(True)
+    rig.core.call("sim", action="ptu_silent", on=True)
     try:
         done = finished(client, scan_id)
         assert done["status"] == "failed" and "ptu" in done["message"]
@@ -232,7 +231,7 @@ def test_a_ptu_fault_mid_scan_fails_the_scan_keeps_its_points_and_the_driver_rec
         # a failed scan is not the default map
         assert client.get("/api/map", headers=SUP).json()["scan_ids"] != [scan_id]
     finally:
-        emulator.fail_silently(False)
+        rig.core.call("sim", action="ptu_silent", on=False)
     wait_for(lambda: state(client)["ptu"]["fault"] is None, timeout_s=15)
     settle(client)
     again = client.post("/api/scans", headers=OP, json=SMALL).json()["id"]

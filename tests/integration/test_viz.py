@@ -61,6 +61,7 @@ class FakeScanner:
 
     def __init__(self, points_m: np.ndarray) -> None:
         self.active: int | None = 7
+        self.progress: float | None = 0.4
         self.points = points_m
 
     def live_points_m(self) -> np.ndarray:

@@ -82,7 +82,7 @@ def make_guarded(
     guard.add_listener(lambda k, m, d: events.append((k, m, d)))
     loop = ServoLoop(cfg.arm, cfg.servo, arm, kin, clock, guard=guard)
     loop.set_speed_level(speed_level)
-    loop.resync()
+    loop.request_resync()
     return Guarded(cfg, clock, arm, loop, guard, holder, capsules, kin, events)
 
 

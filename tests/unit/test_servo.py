@@ -124,7 +124,7 @@ def test_loop_holds_and_reports_not_ready_before_homing() -> None:
 
 def test_loop_jog_moves_the_simulated_arm_then_stops_when_the_jog_ends(homed_loop) -> None:
     loop, clock, arm = homed_loop
-    loop.resync()
+    loop.request_resync()
     q0 = arm.read_joints()
     seen = []
     loop.status_listeners.append(lambda old, new, src: seen.append(new))
@@ -142,7 +142,7 @@ def test_loop_jog_moves_the_simulated_arm_then_stops_when_the_jog_ends(homed_loo
 
 def test_loop_teleop_watchdog_stops_the_arm_within_the_timeout_plus_braking(homed_loop) -> None:
     loop, clock, _arm = homed_loop
-    loop.resync()
+    loop.request_resync()
     seen = []
     loop.status_listeners.append(lambda old, new, src: seen.append(new))
     for _ in range(50):  # full speed

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from rigconsole.api.auth import Role
 from rigconsole.api.teleop import TeleopSession
-from rigconsole.control.commands import ServoStatus
+from rigconsole.control.commands import Mode, ServoStatus
 from rigconsole.control.lease import ControlLease
 from support.guarded import Guarded, make_guarded
 
@@ -23,18 +22,37 @@ class Events:
         self.kinds.append(kind)
 
 
-def rig_for(g: Guarded) -> Any:
-    events = Events()
-    lease = ControlLease(g.cfg.teleop, g.clock, lambda k, m, d: events.post(k, m))
-    return SimpleNamespace(
-        cfg=g.cfg,
-        loop=g.loop,
-        lease=lease,
-        events=events,
-        clock=g.clock,
-        ptu_limits_rad=(-2.77, 2.77, -0.81, 0.52),
-        scanner=SimpleNamespace(active=None),  # no scan running
-    )
+class FakeRig:
+    """api/teleop.py's TeleopRig over a guarded servo loop (no core process, manual clock)."""
+
+    def __init__(self, g: Guarded) -> None:
+        self.g = g
+        self.cfg = g.cfg
+        self.clock = g.clock
+        self.events = Events()
+        self.lease = ControlLease(g.cfg.teleop, g.clock, lambda k, m, d: self.events.post(k, m))
+        self.ptu_limits_rad = (-2.77, 2.77, -0.81, 0.52)
+        self.scan_hold: int | None = None  # no scan running
+
+    @property
+    def mode(self) -> Mode:
+        return self.g.loop.mode
+
+    def velocity(
+        self, mode: Mode, velocity: Any, *, hold_s: float | None, source: str, seq: int = 0
+    ) -> float:
+        cmd = self.g.loop.command_velocity(mode, velocity, hold_s=hold_s, source=source, seq=seq)
+        return cmd.expires_at_s
+
+    def command_stop(self, source: str) -> None:
+        self.g.loop.command_stop(source)
+
+    def set_mode(self, mode: Mode) -> None:
+        self.g.loop.set_mode(mode)
+
+
+def rig_for(g: Guarded) -> FakeRig:
+    return FakeRig(g)
 
 
 class Pad:

@@ -60,9 +60,8 @@ def operator_role(
 ) -> Role:
     """An operator token that may command now: 409 naming the holder when another connection
     holds the control lease (control/lease.py). With no holder, REST operators may command."""
-    lease = getattr(request.app.state.rig, "lease", None)
-    if lease is not None:
-        lease.check(client_id)
+    rig: RigService = request.app.state.rig
+    rig.lease.check(client_id)
     return role
 
 

@@ -7,7 +7,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from rigconsole.errors import BadRequest, Conflict
+from rigconsole.errors import BadRequest, Conflict, CoreUnavailable, Refused
 from rigconsole.hardware.errors import DeviceError, NotReady
 from rigconsole.kinematics.arm import IKError
 
@@ -45,6 +45,15 @@ def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(IKError)
     async def _ik(_: Request, exc: IKError) -> JSONResponse:
         return JSONResponse(_body("unreachable", str(exc)), status_code=422)
+
+    @app.exception_handler(Refused)
+    async def _refused(_: Request, exc: Refused) -> JSONResponse:
+        # the motion arbiter's typed reason (core/arbiter.py), the same code as on /ws/teleop
+        return JSONResponse(_body(exc.code, str(exc)), status_code=409)
+
+    @app.exception_handler(CoreUnavailable)
+    async def _core_down(_: Request, exc: CoreUnavailable) -> JSONResponse:
+        return JSONResponse(_body("core_down", str(exc)), status_code=503)
 
     @app.exception_handler(Conflict)
     async def _conflict(_: Request, exc: Conflict) -> JSONResponse:

@@ -6,6 +6,7 @@ import math
 import time
 from typing import Any
 
+from rigconsole.core.state import CoreState
 from rigconsole.rig import RigService
 
 
@@ -17,15 +18,15 @@ def _num(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
-def guard_state(rig: RigService) -> dict[str, Any]:
-    report = rig.guard.report()
+def guard_state(rig: RigService, core: CoreState) -> dict[str, Any]:
+    report = core.guard
     if report is None:
         return {
             "status": "starting",
             "clearance_m": None,
             "margin_m": rig.cfg.guard.base_margin_m,
             "override": False,
-            "no_map": rig.world.current().n_points == 0,
+            "no_map": core.world_points == 0,
         }
     out = dict(report.__dict__)
     out["status"] = report.status.value
@@ -35,15 +36,33 @@ def guard_state(rig: RigService) -> dict[str, Any]:
     return out
 
 
+def core_state(rig: RigService, core: CoreState) -> dict[str, Any]:
+    """The control core process: up or not (and why), its phase, pid and scheduling."""
+    client = rig.core
+    return {
+        "up": client.up,
+        "reason": client.down_reason,
+        "phase": core.phase if client.up else "core_down",
+        "pid": core.pid,
+        "shm_name": client.shm_name,
+        "restarts": client.restarts,
+        "uptime_s": time.monotonic() - core.started_s,
+        "web_link_ok": core.web_link_ok,
+        "scheduling": core.scheduling,
+        "scan_hold": core.scan_hold,
+        "driver_timeouts": {"ptu": core.ptu.timeouts, "range": core.ranges.timeouts},
+    }
+
+
 def build_state(rig: RigService) -> dict[str, Any]:
-    snap = rig.snapshot()
+    core = rig.state()
+    snap = core.loop
     q = snap.measured_q_rad
     pose = rig.kin.tool_pose(q)
-    arm = rig.devices.arm
-    pmin, pmax, tmin, tmax = rig.ptu_limits_rad
-    pan, tilt = rig.ptu_reading.value
+    pmin, pmax, tmin, tmax = core.ptu_limits_rad
+    pan, tilt = core.ptu.value
     now = time.monotonic()
-    volts = rig.range_reading.value
+    volts = core.ranges.value
     state: dict[str, Any] = {
         "robot": {
             "q_rad": _floats(q),
@@ -52,29 +71,31 @@ def build_state(rig: RigService) -> dict[str, Any]:
             "tcp_m": list(pose.position_m),
             "tool_pitch_rad": pose.pitch_rad,
             "tool_roll_rad": pose.roll_rad,
-            "homed": arm.homed,
-            "initialized": arm.initialized,
-            "busy": arm.busy or rig.operation,
-            "gripper_m": arm.read_gripper(),
+            "homed": core.homed,
+            "initialized": core.initialized,
+            "busy": core.busy,
+            "gripper_m": core.gripper_m,
             "mode": snap.mode.value,
             "speed_level": snap.speed_level,
             "speed_fraction": snap.speed_fraction,
             "status": snap.status.value,
             "command_source": snap.command_source,
+            "phase": core.phase if rig.core.up else "core_down",
+            "operation_error": core.operation_error,
         },
         "ptu": {
             "pan_rad": float(pan),
             "tilt_rad": float(tilt),
             "limits_rad": {"pan_min": pmin, "pan_max": pmax, "tilt_min": tmin, "tilt_max": tmax},
-            "fault": rig.ptu_reading.fault,
-            "age_s": now - rig.ptu_reading.t_s if rig.ptu_reading.t_s else None,
+            "fault": core.ptu.fault,
+            "age_s": now - core.ptu.t_s if core.ptu.t_s else None,
         },
         "sensors": {
             "voltages_v": _floats(volts),
             "distances_m": [_num(d) for d in rig.distances_m(volts)],
-            "fault": rig.range_reading.fault,
+            "fault": core.ranges.fault,
         },
-        "guard": guard_state(rig),
+        "guard": guard_state(rig, core),
         "scan": rig.scanner.state(),  # the running (or last) scan, or null
         "lease": rig.lease.describe(),  # who holds control (control/lease.py)
         "plan": rig.plans.state(),  # the running (or last) plan and its progress, or null
@@ -83,14 +104,14 @@ def build_state(rig: RigService) -> dict[str, Any]:
             "rate_hz": rig.cfg.servo.rate_hz,
             "tick": snap.tick,
             "t_s": snap.t_s,
-            **rig.loop.stats.summary(),
+            **core.timing,
         },
+        "core": core_state(rig, core),
     }
-    if rig.devices.sim is not None:
-        truth = rig.devices.sim.truth()
+    if core.sim is not None:
         state["sim"] = {
-            "true_clearance_m": _num(float(truth["true_clearance_m"])),
-            "contacts": int(truth["contacts"]),
+            "true_clearance_m": _num(core.sim.true_clearance_m),
+            "contacts": core.sim.contacts,
             "time_scale": rig.cfg.sim.time_scale,
         }
     return state

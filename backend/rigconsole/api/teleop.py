@@ -2,16 +2,16 @@
 
 The WebSocket endpoint (api/ws_teleop.py) feeds it text and sends what it returns; tests drive
 it directly with a manual clock. Motion: a ``command`` with the deadman held and a stick
-deflected becomes ``loop.command_velocity(..., source="teleop")``, which the servo loop holds
-only for ``servo.command_timeout_s``: when commands stop coming, the watchdog decelerates the
-arm. Releasing the deadman (or centring the sticks) sends an explicit stop at once.
+deflected becomes ``rig.velocity(..., source="teleop")`` (a core request), which the servo
+loop holds only for ``servo.command_timeout_s``: when commands stop coming, the watchdog
+decelerates the arm. Releasing the deadman (or centring the sticks) sends an explicit stop at once.
 """
 
 from __future__ import annotations
 
 import math
 import secrets
-from typing import Any
+from typing import Any, Protocol
 
 from rigconsole.api.auth import Role
 from rigconsole.api.teleop_schema import (
@@ -27,15 +27,56 @@ from rigconsole.api.teleop_schema import (
     out,
     parse,
 )
+from rigconsole.clock import Clock
+from rigconsole.config import ConsoleConfig
 from rigconsole.control.commands import Mode
-from rigconsole.errors import Conflict
-from rigconsole.rig import RigService
+from rigconsole.control.lease import ControlLease
+from rigconsole.errors import Conflict, CoreUnavailable, Refused
 
 _REFUSAL_PERIOD_S = 1.0  # repeated refusals of streamed commands: one error a second
 
 
+class EventPoster(Protocol):
+    def post(
+        self, kind: str, message: str, *, role: str = ..., data: dict[str, Any] | None = ...
+    ) -> None: ...
+
+
+class TeleopRig(Protocol):
+    """What a teleop session needs of the rig (rig.py's RigService; a fake in the tests)."""
+
+    @property
+    def cfg(self) -> ConsoleConfig: ...
+    @property
+    def lease(self) -> ControlLease: ...
+    @property
+    def clock(self) -> Clock: ...
+    @property
+    def events(self) -> EventPoster: ...
+    @property
+    def ptu_limits_rad(self) -> tuple[float, float, float, float]: ...
+    @property
+    def scan_hold(self) -> int | None: ...
+    @property
+    def mode(self) -> Mode: ...
+
+    def velocity(
+        self,
+        mode: Mode,
+        velocity: tuple[float, float, float, float, float],
+        *,
+        hold_s: float | None,
+        source: str,
+        seq: int = 0,
+    ) -> float: ...
+
+    def command_stop(self, source: str) -> None: ...
+
+    def set_mode(self, mode: Mode) -> None: ...
+
+
 class TeleopSession:
-    def __init__(self, rig: RigService, role: Role, label: str = "") -> None:
+    def __init__(self, rig: TeleopRig, role: Role, label: str = "") -> None:
         self.rig = rig
         self.role = role
         self.client_id = secrets.token_urlsafe(12)
@@ -77,7 +118,7 @@ class TeleopSession:
         """The connection ended: a holder's motion stops at once, and the lease passes."""
         held = self.rig.lease.holds(self.client_id)
         if held or self.streaming:
-            self.rig.loop.command_stop("teleop")
+            self.rig.command_stop("teleop")
         self.streaming = False
         if self.joined:
             self.rig.lease.leave(self.client_id)
@@ -100,8 +141,12 @@ class TeleopSession:
             return []
         except ProtocolError as exc:
             return [error(exc.code, exc.detail, exc.seq)]
+        except Refused as exc:  # the core's arbiter: the same code as on REST
+            return [error(exc.code, str(exc), msg.seq)]
         except Conflict as exc:
             return [error("conflict", str(exc), msg.seq)]
+        except CoreUnavailable as exc:
+            return [error("core_down", str(exc), msg.seq)]
         self.last_seq = msg.seq
         self.last_t_client_ms = msg.t_client_ms
         return replies
@@ -115,7 +160,7 @@ class TeleopSession:
             return [out("ack", seq=msg.seq, detail=f"hello {msg.label}")]
         self._require_operator(msg)
         if isinstance(msg, StopIn):
-            self.rig.loop.command_stop("teleop")
+            self.rig.command_stop("teleop")
             self.streaming = False
             self.rig.events.post("stop", f"stop ({msg.reason})", role=self.role.value)
             return [out("ack", seq=msg.seq, detail="stopping")]
@@ -161,21 +206,22 @@ class TeleopSession:
 
     def _command(self, msg: CommandIn) -> list[dict[str, Any]]:
         mode = Mode(msg.mode)
-        loop = self.rig.loop
-        if loop.mode is not mode:
-            loop.set_mode(mode)
         self.deadman = msg.deadman
         axes = (msg.axes[0], msg.axes[1], msg.axes[2], msg.axes[3], msg.axes[4])
         active = msg.deadman and any(a != 0.0 for a in axes)
-        if active and self.rig.scanner.active is not None:
-            self._refuse(msg, "scan_running", "a scan is running: the arm is held still")
         if active:
-            loop.command_velocity(mode, axes, source="teleop", seq=msg.seq)
+            try:  # the core's arbiter decides; the command also sets the mode
+                self.rig.velocity(mode, axes, hold_s=None, source="teleop", seq=msg.seq)
+            except Refused as exc:
+                self._refuse(msg, exc.code, str(exc))
             self.rig.lease.touch(self.client_id, motion=True)
             self.streaming = True
-        elif self.streaming:  # deadman released or sticks centred: stop now, not at timeout
-            loop.command_stop("teleop")
-            self.streaming = False
+        else:
+            if self.rig.mode is not mode:
+                self.rig.set_mode(mode)
+            if self.streaming:  # deadman released or sticks centred: stop now, not at timeout
+                self.rig.command_stop("teleop")
+                self.streaming = False
         return []
 
     def _ptu(self, msg: PtuIn) -> list[dict[str, Any]]:
@@ -187,8 +233,9 @@ class TeleopSession:
                 f"tilt_rad within [{tmin:.3f}, {tmax:.3f}]",
                 msg.seq,
             )
-        if self.rig.scanner.active is not None:
-            self._refuse(msg, "scan_running", "a scan is running: it owns the PTU")
+        hold = self.rig.scan_hold  # the arbiter's hold, as the core published it
+        if hold is not None:
+            self._refuse(msg, "scan_running", f"scan {hold} is running: the arm and PTU are held")
         self.ptu_target = (msg.pan_rad, msg.tilt_rad)
         return []
 

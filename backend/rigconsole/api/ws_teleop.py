@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
 import re
 import time
@@ -19,10 +20,10 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from rigconsole.api.auth import Role, TokenAuth, token_from
 from rigconsole.api.deps import ReaderDep, RigDep
-from rigconsole.api.state import build_state
+from rigconsole.api.state_hub import StateHub, TooManyClients
 from rigconsole.api.teleop import TeleopSession
 from rigconsole.api.teleop_schema import PROTOCOL_VERSION, error, json_schema, out
-from rigconsole.errors import BadRequest
+from rigconsole.errors import BadRequest, CoreUnavailable, Refused
 from rigconsole.hardware.errors import DeviceError
 from rigconsole.rig import RigService
 
@@ -62,18 +63,31 @@ async def ws_teleop(ws: WebSocket) -> None:
     if role is None:
         await ws.close(code=4401, reason="a valid token is required")
         return
-    await ws.accept()
     rig: RigService = ws.app.state.rig
+    hub: StateHub = ws.app.state.hub
+    try:
+        hub.admit("teleop", rig.cfg.teleop.max_teleop_clients)
+    except TooManyClients as exc:
+        await ws.close(code=4429, reason=str(exc))
+        return
+    try:
+        await ws.accept()
+        await _session(ws, rig, role, hub)
+    finally:
+        hub.leave("teleop")
+
+
+async def _session(ws: WebSocket, rig: RigService, role: Role, hub: StateHub) -> None:
     # the name others see as the lease holder: plain characters only
     label = re.sub(r"[^\w .@:#()-]", "", ws.query_params.get("label") or "")[:40].strip()
     session = TeleopSession(rig, role, label)
     await ws.send_json(session.open())
     tasks = [
         asyncio.create_task(_receive(ws, session)),
-        asyncio.create_task(_send_state(ws, session)),
+        asyncio.create_task(_send_state(ws, session, hub)),
     ]
     if role is Role.OPERATOR:
-        tasks.append(asyncio.create_task(_follow_head(ws, session)))
+        tasks.append(asyncio.create_task(_follow_head(ws, session, rig)))
     try:
         await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
     finally:
@@ -97,45 +111,33 @@ async def _receive(ws: WebSocket, session: TeleopSession) -> None:
             await ws.send_json(reply)
 
 
-async def _send_state(ws: WebSocket, session: TeleopSession) -> None:
+async def _send_state(ws: WebSocket, session: TeleopSession, hub: StateHub) -> None:
+    """The shared state frame (encoded once for every client, api/state_hub.py) wrapped in
+    this connection's own fields (acks, lease, teleop)."""
     rig = session.rig
-    period_s = 1.0 / rig.cfg.teleop.state_rate_hz
     seq = 0
-    next_t = time.monotonic()
+    frame = 0
     try:
         while True:
-            # in a worker thread: reading the devices must never stall the event loop
-            try:
-                state = await asyncio.to_thread(build_state, rig)
-            except Exception:  # one bad frame must not drop the operator's connection
-                log.exception("state frame skipped")
-                await asyncio.sleep(period_s)
-                continue
-            await ws.send_json(
-                out(
-                    "state",
-                    seq=seq,
-                    t_server_ms=time.monotonic() * 1000.0,
-                    ack_seq=session.last_seq,
-                    ack_t_client_ms=session.last_t_client_ms,
-                    state=state,
-                    lease=rig.lease.describe(session.client_id),
-                    teleop=session.teleop_state(),
-                )
+            frame, state_json = await hub.next_frame(frame)
+            head = out(
+                "state",
+                seq=seq,
+                t_server_ms=time.monotonic() * 1000.0,
+                ack_seq=session.last_seq,
+                ack_t_client_ms=session.last_t_client_ms,
+                lease=rig.lease.describe(session.client_id),
+                teleop=session.teleop_state(),
             )
+            text = json.dumps(head, separators=(",", ":"))
+            await ws.send_text(text[:-1] + ',"state":' + state_json + "}")
             seq += 1
-            next_t += period_s
-            delay = next_t - time.monotonic()
-            if delay < -period_s:  # fell behind (slow client): skip, don't burst
-                next_t = time.monotonic()
-            await asyncio.sleep(max(0.0, delay))
     except (WebSocketDisconnect, RuntimeError):
         return
 
 
-async def _follow_head(ws: WebSocket, session: TeleopSession) -> None:
+async def _follow_head(ws: WebSocket, session: TeleopSession, rig: RigService) -> None:
     """Apply the newest PTU target, rate-limited, skipping moves inside the deadband."""
-    rig = session.rig
     cfg = rig.cfg.teleop
     last: tuple[float, float] | None = None
     while True:
@@ -148,6 +150,8 @@ async def _follow_head(ws: WebSocket, session: TeleopSession) -> None:
         ):
             continue
         try:
-            last = await asyncio.to_thread(rig.ptu_move, target[0], target[1])
-        except (BadRequest, DeviceError) as exc:
+            last = await asyncio.to_thread(rig.ptu_move, target[0], target[1], "head")
+        except Refused as exc:  # the core's arbiter: the same code as on REST
+            await ws.send_json(error(exc.code, str(exc)))
+        except (BadRequest, DeviceError, CoreUnavailable) as exc:
             await ws.send_json(error("ptu", str(exc)))

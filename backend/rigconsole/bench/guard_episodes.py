@@ -146,7 +146,7 @@ def run_episode(
     """Start near an obstacle at q0; most segments drive straight at it, the rest are random
     jogs in either mode at a random speed setting, some released (the watchdog stops)."""
     env.arm.place(q0)
-    env.loop.resync()
+    env.loop.request_resync()
     measured = np.empty((ticks, 5))
     t = 0
     while t < ticks:

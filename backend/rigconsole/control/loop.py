@@ -60,7 +60,7 @@ class TickStats:
     compute_s: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
     overruns: int = 0
 
-    def summary(self) -> dict[str, float | int]:
+    def summary(self) -> dict[str, float]:
         def pct(values: deque[float], q: float) -> float:
             return float(np.percentile(np.fromiter(values, float), q) * 1000) if values else 0.0
 
@@ -69,7 +69,9 @@ class TickStats:
             "period_ms_p99": pct(self.periods_s, 99),
             "compute_ms_p50": pct(self.compute_s, 50),
             "compute_ms_p99": pct(self.compute_s, 99),
-            "overruns": self.overruns,
+            "period_ms_max": max(self.periods_s, default=0.0) * 1000,
+            "compute_ms_max": max(self.compute_s, default=0.0) * 1000,
+            "overruns": float(self.overruns),
         }
 
 
@@ -104,6 +106,9 @@ class ServoLoop:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._last_real: float | None = None
+        self._resync = threading.Event()
+        # run first in the servo thread (the core raises its scheduling priority there)
+        self.thread_setup: Callable[[], None] | None = None
 
     # ---- commands (thread-safe) ----------------------------------------------------------
     @property
@@ -158,16 +163,13 @@ class ServoLoop:
         with self._lock:
             return self._command
 
-    def resync(self) -> None:
-        """Take the measured joints as the setpoint (after homing), at rest."""
-        q = self.arm.read_joints()
+    def request_resync(self) -> None:
+        """At the next tick, take the measured joints as the setpoint, at rest (simulation and
+        tests place the arm elsewhere). The servo thread does it: it alone writes the state.
+        The current command is dropped now; commands given after this call stand."""
         with self._lock:
             self._command = None
-            self._state = ServoState(q, np.zeros(5))
-            self._snapshot = self._make_snapshot(q)
-        reset = getattr(self.guard, "reset", None)
-        if reset is not None:
-            reset()
+        self._resync.set()
 
     def snapshot(self) -> LoopSnapshot:
         return self._snapshot
@@ -181,9 +183,23 @@ class ServoLoop:
             state = self._state
         prev_status = state.status
         if not (self.arm.homed and self.arm.busy is None):
-            nxt = ServoState(state.q_rad, np.zeros(5), ServoStatus.NOT_READY)
+            # not ready (initializing, homing, faulted controller): the setpoint follows the
+            # measured pose and no command survives, so nothing stale is sent afterwards
             measured = self._safe_read(state.q_rad)
+            nxt = ServoState(measured, np.zeros(5), ServoStatus.NOT_READY)
+            with self._lock:
+                if self._command is command:
+                    self._command = None
         else:
+            if prev_status is ServoStatus.NOT_READY or self._resync.is_set():
+                # ready again (after homing), or the arm was placed elsewhere: start from where
+                # the arm is, at rest. Only this thread writes the servo state, so no tick can
+                # send a pre-homing setpoint.
+                self._resync.clear()
+                q = self._safe_read(state.q_rad)
+                state = ServoState(q, np.zeros(5))
+                if self.guard is not None:
+                    self.guard.reset()
             result = servo_step(
                 state, command, now, self.speed_fraction, self.params, self.kin, self.guard
             )
@@ -259,6 +275,8 @@ class ServoLoop:
         self.arm.stop()
 
     def _run(self) -> None:
+        if self.thread_setup is not None:
+            self.thread_setup()
         dt = self.params.dt_s
         next_t = self.clock.now()
         while not self._stop.is_set():

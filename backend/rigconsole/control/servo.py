@@ -13,8 +13,8 @@ Per tick:
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -75,9 +75,16 @@ class StepResult:
     command_done: bool  # a goto reached its goal, or a stop came to rest
 
 
-# guard(state, proposal, qd_desired, params) -> the next setpoint state, possibly slowed or
-# braking (see control/guard.py). It may re-propose from a scaled qd_desired with `propose`.
-Guard = Callable[[ServoState, ServoState, F64, "ServoParams"], ServoState]
+class Guard(Protocol):
+    """guard(state, proposal, qd_desired, params) -> the next setpoint state, possibly slowed
+    or braking (see control/guard.py). It may re-propose from a scaled qd_desired with
+    `propose`. ``reset`` forgets its memory (the arm was re-homed or placed elsewhere)."""
+
+    def __call__(
+        self, state: ServoState, proposal: ServoState, qd_desired: F64, p: ServoParams
+    ) -> ServoState: ...
+
+    def reset(self) -> None: ...
 
 
 def desired_velocity(

@@ -1,24 +1,27 @@
 """The scan service: runs one scan at a time in a worker thread, stores it, feeds the map.
 
-**The arm is held still while a scan runs**: a scan starts only with the arm homed, idle and
-not moving; jogs and gotos are refused with 409 until it ends (``RigService`` asks
-:attr:`ScanService.active`), and the pose recorded at the start (T_3^0 = A1 A2 A3) turns every
-reading into the base frame. If the arm moved anyway (it is checked at the end) the scan is
-marked failed, its points kept.
+**The arm is held still while a scan runs**: a scan starts only when the control core's
+arbiter grants the hold (``begin_scan``: homed, idle, not moving); from then on every other
+motion request — jogs, gotos, homing, the gripper, PTU moves from anyone but this scan — is
+refused with ``scan_running`` until the hold ends, and the pose recorded at the start
+(T_3^0 = A1 A2 A3) turns every reading into the base frame. If the arm moved anyway (it is
+checked before every reading and at the end) the scan is marked failed, its points kept.
 
-A device fault mid-scan (a silent or garbled PTU, a lost range bridge) ends the scan "failed"
-with the points read so far filtered and kept; the fault goes to the rig's device state, so the
-device poller reconnects the driver; the arm is never touched.
+The scan's PTU moves and range reads go through the core (core/ports.py), which owns the
+serial ports. A device fault mid-scan (a silent or garbled PTU, a lost range bridge) ends the
+scan "failed" with the points read so far filtered and kept; the core records the fault and its
+poller reconnects the driver; the arm is never touched.
 
 The active map is the union of the chosen scans (default: the latest complete scan); it is
-handed to ``rig.world.rebuild_async`` (built off the control thread, swapped in atomically).
+handed to the core (the guard's world) and to ``rig.world`` (the planner's and the 3D view's),
+each built off its control thread and swapped in atomically.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
-import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -26,7 +29,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from rigconsole.clock import Clock
-from rigconsole.errors import BadRequest, Conflict
+from rigconsole.errors import BadRequest, Conflict, Refused
 from rigconsole.hardware.errors import DeviceError
 from rigconsole.mapping.cloud import Cloud, base2ptu, filter_cloud, readings_to_cloud
 from rigconsole.mapping.params import LocalScanParams, MainScanParams
@@ -46,8 +49,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 F64 = Any
-# the arm counts as still below this joint speed, and as unmoved within this angle
-STILL_RAD_S = 1e-3
+# the arm counts as unmoved within this angle
 MOVED_RAD = 2e-3
 
 
@@ -163,24 +165,22 @@ class ScanService:
         rig = self.rig
         with self._lock:
             if self.active is not None:
-                raise Conflict(f"scan {self.active} is running")
-            arm = rig.devices.arm
-            if arm.busy is not None or rig.operation is not None:
-                raise Conflict(f"the arm is {arm.busy or rig.operation}")
-            if not arm.homed:
-                raise Conflict("the arm is not homed: POST /api/robot/home first")
-            snap = rig.snapshot()
-            if float(np.max(np.abs(snap.setpoint_qd_rad_s))) > STILL_RAD_S:
-                raise Conflict("the arm is moving: a scan needs it still")
-            if rig.ptu_reading.fault:
-                raise DeviceError("ptu", rig.ptu_reading.fault)
-            q = np.array(snap.measured_q_rad, dtype=np.float64)
-            T = base2ptu(rig.kin, q, rig.cfg.arm.ptu_mount)
+                raise Refused("scan_running", f"scan {self.active} is running")
+            state = rig.state()
+            if state.ptu.fault:
+                raise DeviceError("ptu", state.ptu.fault)
+            q = np.array(state.loop.measured_q_rad, dtype=np.float64)
             scan_id = self.store.create(kind, params.model_dump(), [float(v) for v in q], role)
+            try:  # the core's arbiter grants the hold (homed, idle, still) and holds the arm
+                held = rig.core.call("begin_scan", scan_id=scan_id, sync_state=True)
+            except Exception:
+                self.store.delete(scan_id)
+                raise
+            q = np.array(rig.snapshot().measured_q_rad, dtype=np.float64)
+            T = base2ptu(rig.kin, q, rig.cfg.arm.ptu_mount)
             scan = ActiveScan(scan_id, kind, params, q, T)
-            scan.setpoint_q_rad = np.array(snap.setpoint_q_rad, dtype=np.float64)
+            scan.setpoint_q_rad = np.array(held, dtype=np.float64)
             self._current = scan
-        rig.loop.command_stop("scan")  # hold the arm where it is
         rig.events.record(
             "scan_started", f"{kind} scan {scan_id} started", role=role, data={"id": scan_id}
         )
@@ -216,24 +216,20 @@ class ScanService:
         def on_progress(fraction: float) -> None:
             scan.progress = fraction
 
-        def on_position(pan: float, tilt: float) -> None:
-            rig.ptu_reading.value, rig.ptu_reading.t_s = (pan, tilt), time.monotonic()
-
         def check_still() -> None:
             moved = float(np.max(np.abs(rig.snapshot().setpoint_q_rad - scan.setpoint_q_rad)))
             if moved > MOVED_RAD:
                 raise ArmMoved(f"the arm moved {moved:.4f} rad during the scan")
 
         return ScanIO(
-            rig.devices.ptu,
-            rig.devices.ranges,
+            rig.ptu_port(f"scan:{scan.id}"),
+            rig.range_port(),
             self.clock,
-            rig._ptu_lock,
+            contextlib.nullcontext(),  # the core serialises the serial line itself
             scan.cancel,
             sweep_timeout_factor=self.cfg.sweep_timeout_factor,
             calibrations=self.calibrations,
             on_progress=on_progress,
-            on_position=on_position,
             check_still=check_still,
         )
 
@@ -248,31 +244,24 @@ class ScanService:
                 run_local(io, scan.params, scan.log, self.rig.ptu_limits_rad)
         except Cancelled:
             status, message = "cancelled", "cancelled by request"
-            self._halt_ptu()
-        except DeviceError as exc:
+            self._halt_ptu(scan)
+        except DeviceError as exc:  # the core has recorded the fault; its poller reconnects
             status, message = "failed", f"device fault: {exc}"
-            self._device_fault(exc)
+            self._halt_ptu(scan)
         except ArmMoved as exc:
             status, message = "failed", str(exc)
-            self._halt_ptu()
+            self._halt_ptu(scan)
         except Exception as exc:  # a bug must not leave the scan "running" forever
             log.exception("scan %d", scan.id)
             status, message = "failed", f"internal error: {exc}"
-            self._halt_ptu()
+            self._halt_ptu(scan)
         moved = float(np.max(np.abs(self.rig.snapshot().setpoint_q_rad - scan.setpoint_q_rad)))
         if status == "complete" and moved > MOVED_RAD:
             status, message = "failed", f"the arm moved {moved:.4f} rad during the scan"
         self._finish(scan, status, message, self.clock.now() - t0)
 
-    def _halt_ptu(self) -> None:
-        self.rig.devices.ptu.stop()
-
-    def _device_fault(self, exc: DeviceError) -> None:
-        rig = self.rig
-        reading = rig.range_reading if exc.device in ("bv4221", "range") else rig.ptu_reading
-        name = "range" if reading is rig.range_reading else "ptu"
-        rig._device_fault(reading, name, str(exc))
-        self._halt_ptu()
+    def _halt_ptu(self, scan: ActiveScan) -> None:
+        self.rig.ptu_port(f"scan:{scan.id}").stop()
 
     def finish_cloud(self, scan: ActiveScan) -> Cloud:
         cloud = readings_to_cloud(
@@ -296,6 +285,8 @@ class ScanService:
         finally:
             scan.status, scan.message = status, message
             self._last, self._current = scan, None
+            with contextlib.suppress(Exception):  # a dead core holds nothing
+                self.rig.core.call("end_scan", scan_id=scan.id, sync_state=True)
         self.rig.events.record(
             f"scan_{status}",
             f"{scan.kind} scan {scan.id} {status}" + (f": {message}" if message else ""),
@@ -315,7 +306,9 @@ class ScanService:
         ids = [i for i in self.store.active_ids() if self.store.get(i) is not None]
         points = self.store.union(ids)
         self.map_ids = ids
-        self.rig.world.rebuild_async(points, map_id="scans:" + ",".join(map(str, ids)))
+        map_id = "scans:" + ",".join(map(str, ids))
+        self.rig.world.rebuild_async(points, map_id=map_id)
+        self.rig.core.call("set_map", points_m=points, map_id=map_id, reply_timeout_s=30.0)
         return {
             "scan_ids": ids,
             "point_count": int(points.shape[0]),

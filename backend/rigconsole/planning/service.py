@@ -1,13 +1,13 @@
-"""The plan service on the rig: plans on its own worker thread (never the control loop), keeps
-plans (memory + SQLite) and saved poses, and executes a plan through the servo loop.
+"""The plan service (web process): plans on its own worker thread (never the control loop),
+keeps plans (memory + SQLite) and saved poses, and has the control core execute a plan.
 
 Execution. ``execute`` refuses a stale plan (made against another world version or map, or
-from a configuration the arm has since left) and then hands the sampled trajectory to the
-servo loop as a :class:`TrajectoryCommand`; the guard checks every tick as always. A tick hook
-watches the run: a new command in the loop (stop, jog, teleop, goto) or a guard stop aborts
-it (a guard stop also commands a stop, so the arm does not resume by itself when the obstacle
-goes); the command finishing at the goal completes it. The hook only reads and posts: database
-writes and the 3D view run on the worker thread.
+from a configuration the arm has since left) and then hands the sampled trajectory to the core
+(``execute``), whose arbiter holds the ``plan`` phase and whose servo loop follows it with the
+guard checking every tick. The core decides how the run ends: a new command (stop, jog,
+teleop) or a guard stop aborts it (a guard stop also commands a stop, so the arm does not
+resume by itself when the obstacle goes); the trajectory finishing at the goal completes it.
+A watcher thread here reads that outcome from the core's state and records it.
 """
 
 from __future__ import annotations
@@ -22,11 +22,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rigconsole.control.commands import StopCommand, TrajectoryCommand, VelocityCommand
-from rigconsole.control.guard import GuardStatus
-from rigconsole.control.loop import LoopSnapshot
-from rigconsole.control.servo import trajectory_index
-from rigconsole.errors import Conflict
+from rigconsole.control.servo import ServoParams
+from rigconsole.core.arbiter import require_plannable
+from rigconsole.core.state import PlanRun
+from rigconsole.errors import Conflict, Refused
 from rigconsole.planning.checker import Margins, StateChecker
 from rigconsole.planning.errors import PlanConflict
 from rigconsole.planning.goals import Goal, goal_candidates, ptu_goal
@@ -59,9 +58,7 @@ class _Entry:
 @dataclass
 class _Run:
     entry: _Entry
-    command: TrajectoryCommand
     started_s: float
-    start_tick: int
 
 
 class PlanService:
@@ -74,13 +71,18 @@ class PlanService:
         self._run: _Run | None = None
         self._last: _Entry | None = None
         self._count = 0
-        rig.loop.hooks.append(self._on_tick)
+        self.params = ServoParams.from_config(rig.cfg.arm, rig.cfg.servo)
+        self._closing = threading.Event()
+        self._watcher = threading.Thread(target=self._watch, name="plan-watcher", daemon=True)
 
     def start(self) -> None:
-        """Compile the planner's kernels on the worker, off the control loop."""
-        self._worker.submit(self._warmup)
+        """Compile the planner's kernels on its worker (never in the control core) and wait:
+        the console serves only once planning is warm too."""
+        self._worker.submit(self._warmup).result(timeout=600)
+        self._watcher.start()
 
     def close(self) -> None:
+        self._closing.set()
         self._worker.shutdown(wait=False, cancel_futures=True)
 
     def _warmup(self) -> None:
@@ -116,7 +118,8 @@ class PlanService:
     def save_pose(self, name: str, role: str) -> list[float]:
         if name in self.rig.cfg.arm.named_poses:
             raise Conflict(f"{name!r} is a configured pose; choose another name")
-        self.rig._require_ready()
+        state = self.rig.state()
+        require_plannable(state.phase, state.scan_hold)
         q = [float(v) for v in self.rig.snapshot().measured_q_rad]
         self.store.save_pose(name, q, role)
         self.rig.events.record("pose_saved", f"pose {name!r} saved", role=role, data={"q_rad": q})
@@ -131,9 +134,10 @@ class PlanService:
     def create(self, goal: Goal, role: str) -> dict[str, Any]:
         """Plan from the current configuration to ``goal`` on the worker; returns the summary."""
         rig = self.rig
-        rig._require_ready()
+        state = rig.state()
+        require_plannable(state.phase, state.scan_hold)
         if self._run is not None:
-            raise Conflict(f"plan {self._run.entry.id} is executing: stop it first")
+            raise Refused("plan_executing", f"plan {self._run.entry.id} is executing: stop first")
         snap = rig.snapshot()
         if float(np.max(np.abs(snap.setpoint_qd_rad_s))) > _AT_REST_RAD_S:
             raise Conflict("the arm is moving: plan from rest")
@@ -144,8 +148,8 @@ class PlanService:
         return future.result(timeout=rig.cfg.planning.time_budget_s + 30.0)
 
     def _limits(self) -> Limits:
-        p = self.rig.loop.params
-        fraction = self.rig.loop.speed_fraction
+        p = self.params
+        fraction = self.rig.snapshot().speed_fraction
         return Limits(p.v_max_rad_s * fraction, p.a_max_rad_s2 * 0.95, p.dt_s)
 
     def _plan(self, goal: Goal, q_start: F64, candidates: list[F64], role: str) -> dict[str, Any]:
@@ -188,12 +192,10 @@ class PlanService:
             role=role,
             data={"id": plan_id, "duration_s": planned.duration_s},
         )
-        viz = getattr(rig, "viz", None)
-        if viz is not None:
-            try:
-                viz.show_plan(planned.waypoints_rad)  # ghost arms at the corners, TCP path
-            except Exception:  # the 3D view is a convenience: never fail a plan for it
-                log.exception("viz.show_plan failed")
+        try:
+            rig.viz.show_plan(planned.waypoints_rad)  # ghost arms at the corners, TCP path
+        except Exception:  # the 3D view is a convenience: never fail a plan for it
+            log.exception("viz.show_plan failed")
         return self.describe(entry)
 
     def _summary(
@@ -263,18 +265,16 @@ class PlanService:
             raise PlanConflict("stale", f"plan {plan_id} is from before a restart: plan again")
         if entry.status != "planned":
             raise PlanConflict("used", f"plan {plan_id} is {entry.status}: plan again")
-        rig._require_ready()
-        scanner = getattr(rig, "scanner", None)
-        if scanner is not None and scanner.active is not None:
-            raise Conflict(f"scan {scanner.active} is running: the arm is held still")
         if self._run is not None:
-            raise Conflict(f"plan {self._run.entry.id} is executing")
+            raise Refused("plan_executing", f"plan {self._run.entry.id} is executing")
         self._check_fresh(entry)
+        # the core's arbiter decides (homed, no scan, no other plan); the trajectory first, so
+        # a refusal leaves the PTU where it is
+        rig.core.call("execute", q_rad=entry.planned.timed.q_rad, plan_id=plan_id, sync_state=True)
         if entry.ptu_rad is not None:
-            rig.ptu_move(*entry.ptu_rad)
-        cmd = rig.loop.command_trajectory(entry.planned.timed.q_rad, plan_id=plan_id)
+            rig.ptu_move(*entry.ptu_rad, source=f"plan:{plan_id}")
         entry.status = "executing"
-        self._run = _Run(entry, cmd, rig.clock.now(), rig.snapshot().tick)
+        self._run = _Run(entry, rig.clock.now())
         self.store.set_status(plan_id, "executing")
         rig.events.record(
             "plan_execute", f"executing plan {plan_id}", role=role, data={"id": plan_id}
@@ -309,7 +309,7 @@ class PlanService:
         run = self._run
         if run is None:
             return False
-        self.rig.loop.command_stop("plan")
+        self.rig.command_stop("plan")
         self._finish(run, "aborted", reason)
         return True
 
@@ -318,47 +318,39 @@ class PlanService:
         summary = self.create(goal, role)
         return self.execute(int(summary["id"]), role)
 
-    # ---- the tick hook (control thread: read, decide, post) -----------------------------------
-    def _on_tick(self, snap: LoopSnapshot) -> None:
-        run = self._run
-        if run is None:
-            return
-        cmd = self.rig.loop.current_command()
-        if cmd is not run.command:
-            goal = run.command.q_goal_rad
-            at_goal = float(np.max(np.abs(snap.setpoint_q_rad - goal))) < 1e-6
-            if cmd is None and at_goal:
-                self._finish(run, "complete", "")
-            else:
-                self._finish(run, "aborted", _why(cmd))
-            return
-        report = self.rig.guard.report()
-        fresh = snap.tick > run.start_tick + 1  # the report is about a tick of this plan
-        if fresh and report is not None and report.status is GuardStatus.STOPPED:
-            self.rig.loop.command_stop("plan")
-            self._finish(run, "aborted", f"guard stop: {report.reason}")
+    # ---- the watcher (reads the core's outcome of the run) ----------------------------------
+    def _watch(self) -> None:
+        while not self._closing.wait(0.02):
+            run = self._run
+            if run is None:
+                continue
+            if not self.rig.core.up:  # the core died: nothing drives the arm any more
+                self._finish(run, "aborted", "the control core stopped")
+                continue
+            core_plan = self.rig.state().plan
+            mine = core_plan is not None and core_plan.id == run.entry.id
+            if mine and core_plan is not None and core_plan.status != "executing":
+                self._finish(run, core_plan.status, core_plan.reason, core_plan)
 
-    def _finish(self, run: _Run, status: str, reason: str) -> None:
+    def _finish(
+        self, run: _Run, status: str, reason: str, core_plan: PlanRun | None = None
+    ) -> None:
+        """Record how a run ended (the core has posted its plan_* event)."""
         with self._lock:
             if self._run is not run:
                 return
             self._run = None
         run.entry.status, run.entry.reason = status, reason
-        run.entry.progress = 1.0 if status == "complete" else self._progress(run)
-        self.rig.events.post(
-            f"plan_{status}",
-            f"plan {run.entry.id} {status}" + (f": {reason}" if reason else ""),
-            data={"id": run.entry.id},
-        )
+        run.entry.progress = 1.0 if status == "complete" else self._progress(run, core_plan)
         with contextlib.suppress(RuntimeError):  # the worker is shutting down
             self._worker.submit(self.store.set_status, run.entry.id, status, reason)
 
-    def _progress(self, run: _Run) -> float:
-        snap = self.rig.snapshot()
-        k = trajectory_index(
-            run.command, snap.setpoint_q_rad, self.rig.clock.now(), self.rig.loop.params.dt_s
-        )
-        return k / max(1, len(run.command.q_rad) - 1)
+    def _progress(self, run: _Run, core_plan: PlanRun | None = None) -> float:
+        if core_plan is None:
+            core_plan = self.rig.state().plan
+        if core_plan is None or core_plan.id != run.entry.id:
+            return run.entry.progress
+        return core_plan.progress
 
     def state(self) -> dict[str, Any] | None:
         """The state's "plan" key: the running or last plan, or None."""
@@ -375,13 +367,3 @@ class PlanService:
             "reason": entry.reason,
             "elapsed_s": self.rig.clock.now() - run.started_s if run else None,
         }
-
-
-def _why(cmd: object) -> str:
-    if isinstance(cmd, StopCommand):
-        return f"stopped ({cmd.source})"
-    if isinstance(cmd, VelocityCommand):
-        return f"a new jog ({cmd.source}) took over"
-    if cmd is None:
-        return "the command was cleared"
-    return f"another command took over ({type(cmd).__name__})"

@@ -54,6 +54,7 @@ class SimRig:
         self._contacts = 0
         self._true_clearance_m = float("inf")
         self._truth_lock = threading.Lock()
+        self._observed_q: F64 | None = None
 
     # ---- the IR sensors see the world from the PTU's true pose ----------------------------
     def head_pose(self) -> F64:
@@ -77,8 +78,13 @@ class SimRig:
         return float(np.min(c))
 
     def observe(self, q_rad: F64) -> None:
-        """Called every control tick with the measured joints: counts ticks in contact."""
-        clearance = self.true_clearance_m(q_rad)
+        """Called every control tick with the measured joints: counts ticks in contact. The
+        exact clearance is recomputed only when the arm has moved (the world is static)."""
+        if self._observed_q is not None and np.array_equal(q_rad, self._observed_q):
+            clearance = self._true_clearance_m
+        else:
+            clearance = self.true_clearance_m(q_rad)
+            self._observed_q = np.array(q_rad, dtype=np.float64)
         with self._truth_lock:
             self._true_clearance_m = clearance
             if clearance < 0.0:

@@ -31,10 +31,9 @@ from aiortc.rtcrtpsender import RTCRtpSender
 from rigconsole.config import VIDEO_PRESETS, ConsoleConfig, VideoConfig
 from rigconsole.errors import BadRequest, Conflict
 from rigconsole.hardware.protocols import StereoCamera
-from rigconsole.hardware.registry import Devices
 from rigconsole.video import patches
 from rigconsole.video.pipeline import StereoPipeline
-from rigconsole.video.sources import build_stereo_camera
+from rigconsole.video.sources import SimScene, build_stereo_camera
 from rigconsole.video.tracks import Viewer
 
 log = logging.getLogger(__name__)
@@ -226,7 +225,7 @@ class VideoService:
         await asyncio.to_thread(self.source.close)
 
 
-async def start_video(cfg: ConsoleConfig, devices: Devices) -> VideoService:
+async def start_video(cfg: ConsoleConfig, sim: SimScene | None) -> VideoService:
     """Build the configured stereo camera and the video service (idle until a viewer comes)."""
-    source = await asyncio.to_thread(build_stereo_camera, cfg, devices)
+    source = await asyncio.to_thread(build_stereo_camera, cfg, sim)
     return VideoService(cfg.video, source)

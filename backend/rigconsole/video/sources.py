@@ -3,14 +3,28 @@ cameras through OpenCV (``rig.cameras.driver``)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from rigconsole.collision import CapsuleModel
 from rigconsole.config import ConsoleConfig
 from rigconsole.hardware.cameras import OpenCvStereoCamera
 from rigconsole.hardware.protocols import F64, StereoCamera
-from rigconsole.hardware.registry import Devices
 from rigconsole.sim.cameras import SimStereoCamera
+from rigconsole.sim.world import SimWorld
 
 
-def build_stereo_camera(cfg: ConsoleConfig, devices: Devices) -> StereoCamera:
+@dataclass(frozen=True)
+class SimScene:
+    """What the simulated cameras render: the world, the arm, and the head's true pose
+    (T_base_head (4, 4) and the arm's joints, from the control core's state)."""
+
+    world: SimWorld
+    capsules: CapsuleModel
+    head_pose: Callable[[], tuple[F64, F64]]
+
+
+def build_stereo_camera(cfg: ConsoleConfig, sim: SimScene | None) -> StereoCamera:
     cams, video = cfg.rig.cameras, cfg.video
     if cams.driver == "opencv":
         return OpenCvStereoCamera(
@@ -20,17 +34,12 @@ def build_stereo_camera(cfg: ConsoleConfig, devices: Devices) -> StereoCamera:
             mjpg=video.camera_mjpg,
             reopen_period_s=video.camera_reopen_period_s,
         )
-    sim = devices.sim
     if sim is None:
         raise ValueError("rig.cameras.driver 'sim' needs the simulated rig")
-
-    def head_pose() -> tuple[F64, F64]:
-        return sim.head_pose(), sim.arm.read_joints()
-
     return SimStereoCamera(
         sim.world,
         sim.capsules,
-        head_pose,
+        sim.head_pose,
         baseline_m=cams.baseline_m,
         hfov_deg=cams.hfov_deg,
         rate_hz=video.rate_hz,

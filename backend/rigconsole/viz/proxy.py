@@ -200,8 +200,18 @@ async def viz_socket(ws: WebSocket) -> None:
     except (OSError, websockets.WebSocketException, TimeoutError):
         await ws.close(code=1011, reason="the 3D view server is not reachable")
         return
-    await ws.accept(subprotocol=upstream.subprotocol)
-    await _pump(ws, upstream, viz)
+    hub = app.state.hub  # connection limits per kind (api/state_hub.py)
+    try:
+        hub.admit("viz", app.state.config.teleop.max_viz_clients)
+    except Exception as exc:  # TooManyClients
+        await upstream.close()
+        await ws.close(code=4429, reason=str(exc))
+        return
+    try:
+        await ws.accept(subprotocol=upstream.subprotocol)
+        await _pump(ws, upstream, viz)
+    finally:
+        hub.leave("viz")
 
 
 async def _pump(ws: WebSocket, upstream: Any, viz: Any) -> None:

@@ -24,7 +24,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import viser
 
-from rigconsole.kinematics.head import base2head
 from rigconsole.viz.geometry import F64
 from rigconsole.viz.layers import CloudLayer, PlanLayer, ScanLayer, add_truth
 from rigconsole.viz.scene import ArmScene, CapsuleStates
@@ -66,12 +65,11 @@ class VizService:
         self.cloud = CloudLayer(self.server)
         self.scan = ScanLayer(self.server)
         self.plan = PlanLayer(self.server, rig.kin, rig.capsules)
-        sim = rig.devices.sim
-        self.truth = add_truth(self.server, sim.world.cfg) if sim is not None else []
+        sim_world = rig.sim_world
+        self.truth = add_truth(self.server, sim_world.cfg) if sim_world is not None else []
         self._recolor = False
         self._last_recolor = 0.0
         self._last_scan_flush = 0.0
-        self._last_range_t = 0.0
         self._world_version = -1
         self._status_text: dict[str, str] = {}
         self._last_key: tuple[object, ...] = ()
@@ -174,11 +172,12 @@ class VizService:
     def step(self) -> None:
         """Read the rig once and send what changed (the viz thread calls this at rate_hz)."""
         rig = self.rig
-        q = rig.loop.snapshot().measured_q_rad
+        core = rig.state()
+        q = core.loop.measured_q_rad
         world = rig.world.current()
-        report = rig.guard.report()
-        pan, tilt = (float(v) for v in rig.ptu_reading.value)
-        ranges = rig.distances_m(rig.range_reading.value)
+        report = core.guard
+        pan, tilt = (float(v) for v in core.ptu.value)
+        ranges = rig.distances_m(core.ranges.value)
         key = _change_key(q, pan, tilt, ranges, world.version, report)
         active = self._scan_active()
         tick = int(time.monotonic() / SCAN_FLUSH_PERIOD_S) if active is not None else 0
@@ -225,10 +224,9 @@ class VizService:
             self._last_recolor = now
             self.cloud.recolor(self._segments(q))
 
-    # ---- scans (the scan service may or may not exist; read it defensively) ---------------
-    def _scan_active(self) -> object:
-        scanner = getattr(self.rig, "scanner", None)
-        return getattr(scanner, "active", None) if scanner is not None else None
+    # ---- scans ----------------------------------------------------------------------------
+    def _scan_active(self) -> int | None:
+        return self.rig.scanner.active
 
     def _update_scan(self, q: F64, pan: float, tilt: float, ranges: list[float]) -> None:
         active = self._scan_active()
@@ -236,28 +234,11 @@ class VizService:
             return
         if self.scan.scan_id != active:
             self.scan.start(active)
-        scanner = getattr(self.rig, "scanner", None)
-        offers_points = hasattr(scanner, "live_points_m") or hasattr(scanner, "points_m")
-        if not offers_points and self.rig.range_reading.t_s != self._last_range_t:
-            self._last_range_t = self.rig.range_reading.t_s
-            self.scan.add(self._hits(q, pan, tilt, ranges))
         now = time.monotonic()
         if now - self._last_scan_flush >= SCAN_FLUSH_PERIOD_S:
             self._last_scan_flush = now
-            live = _scanner_points(scanner) if offers_points else None
-            if live is not None:
-                self.scan.replace(live)
+            self.scan.replace(self.rig.scanner.live_points_m())
             self.scan.flush()
-
-    def _hits(self, q: F64, pan: float, tilt: float, ranges: list[float]) -> F64:
-        """The points the IR sensors see now (base frame), from the latest calibrated ranges."""
-        T = base2head(self.rig.kin, q, pan, tilt, self.rig.cfg.arm.ptu_mount)
-        out = []
-        for sensor, d in zip(self.rig.cfg.rig.range.sensors, ranges, strict=False):
-            if math.isfinite(d):
-                origin = T[:3, :3] @ np.asarray(sensor.offset_head_m) + T[:3, 3]
-                out.append(origin + d * T[:3, 0])
-        return np.asarray(out, dtype=np.float64).reshape(-1, 3)
 
     # ---- status texts ----------------------------------------------------------------------
     def _update_status(self, report: Any) -> None:
@@ -272,7 +253,7 @@ class VizService:
             )
             texts["clear"] = "beyond horizon" if c is None else f"{c * 1000:.0f} mm {who}-{what}"
         active = self._scan_active()
-        progress = _scanner_progress(getattr(self.rig, "scanner", None), active)
+        progress = self.rig.scanner.progress
         if active is not None:
             pct = "" if progress is None else f" {progress * 100:.0f}%"
             texts["scan"] = f"#{active} running{pct}, {self.scan.count} points"
@@ -313,45 +294,3 @@ def _change_key(
         g = (report.status, None if c is None else round(c, 3), report.closest_capsule,
              round(report.margin_m, 3), report.override)  # fmt: skip
     return (tuple(np.round(q, 5)), round(pan, 4), round(tilt, 4), r, version, g)
-
-
-def _scanner_points(scanner: object) -> F64 | None:
-    """The running scan's points so far, if the scan service offers them (base frame)."""
-    for name in ("live_points_m", "points_m"):
-        value = getattr(scanner, name, None)
-        if callable(value):
-            value = value()
-        if value is not None:
-            arr = np.asarray(value, dtype=np.float64)
-            if arr.ndim == 2 and arr.shape[1] == 3:
-                return arr
-    return None
-
-
-def _scanner_progress(scanner: object, scan_id: object) -> float | None:
-    """The running scan's progress 0..1 from the scan service, if it tells."""
-    if scanner is None or scan_id is None:
-        return None
-    value = getattr(scanner, "progress", None)
-    if value is None:
-        for name in ("state", "get", "status"):
-            fn = getattr(scanner, name, None)
-            if callable(fn):
-                try:
-                    info = fn() if name == "state" else fn(scan_id)
-                except Exception:  # another team's API; a lookup failure only hides progress
-                    continue
-                value = (
-                    info.get("progress")
-                    if isinstance(info, dict)
-                    else getattr(info, "progress", None)
-                )
-                if value is not None:
-                    break
-    try:
-        if callable(value):
-            value = value()
-        p = float(value) if value is not None else None
-    except (TypeError, ValueError):
-        return None
-    return None if p is None or not math.isfinite(p) else min(max(p, 0.0), 1.0)

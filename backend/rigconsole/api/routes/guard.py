@@ -18,7 +18,7 @@ def get_guard(rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
     """status (clear, slowing, stopped, moving_away, override, disabled), clearance_m at the
     current setpoint (null beyond the horizon), margin_m required at the current speed, the
     closest capsule and point, no_map and the map's age, the override and its expiry."""
-    return guard_state(rig)
+    return guard_state(rig, rig.state())
 
 
 @router.put("/override", summary="Engage or release the collision override")
@@ -27,4 +27,4 @@ def put_override(body: OverrideRequest, rig: RigDep, role: OperatorDep) -> dict[
     guard.override_speed_fraction), never into contact; it ends when released or after
     guard.override_timeout_s. Every change is logged."""
     rig.set_override(body.active, role.value)
-    return guard_state(rig)
+    return guard_state(rig, rig.state())

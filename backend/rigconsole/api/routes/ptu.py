@@ -15,9 +15,10 @@ router = APIRouter(prefix="/ptu", tags=["ptu"])
 
 
 def _state(rig: RigService) -> PtuState:
-    pan, tilt = rig.ptu_reading.value
-    pmin, pmax, tmin, tmax = rig.ptu_limits_rad
-    age = time.monotonic() - rig.ptu_reading.t_s if rig.ptu_reading.t_s else float("inf")
+    core = rig.state()
+    pan, tilt = core.ptu.value
+    pmin, pmax, tmin, tmax = core.ptu_limits_rad
+    age = time.monotonic() - core.ptu.t_s if core.ptu.t_s else float("inf")
     return PtuState(
         pan_rad=pan,
         tilt_rad=tilt,
@@ -25,7 +26,7 @@ def _state(rig: RigService) -> PtuState:
         pan_max_rad=pmax,
         tilt_min_rad=tmin,
         tilt_max_rad=tmax,
-        fault=rig.ptu_reading.fault,
+        fault=core.ptu.fault,
         age_s=min(age, 1e9),
     )
 
@@ -47,6 +48,6 @@ async def put_ptu(body: PtuRequest, rig: RigDep, _role: OperatorDep) -> PtuState
 @router.post("/reset-heading", response_model=PtuState)
 async def reset_heading(rig: RigDep, _role: OperatorDep) -> PtuState:
     """Zero the pan so the cameras look along the arm (tilt unchanged)."""
-    _, tilt = rig.ptu_reading.value
+    _, tilt = rig.state().ptu.value
     pan, tilt = await run_in_threadpool(rig.ptu_move, 0.0, tilt)
     return _state(rig).model_copy(update={"pan_rad": pan, "tilt_rad": tilt})

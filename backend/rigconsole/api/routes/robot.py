@@ -102,5 +102,5 @@ def speed(body: SpeedRequest, rig: RigDep, _role: OperatorDep) -> Accepted:
     levels = rig.cfg.servo.speed_levels
     if body.level >= len(levels):
         raise BadRequest(f"level must be below {len(levels)}", field="level")
-    rig.loop.set_speed_level(body.level)
+    rig.set_speed_level(body.level)
     return Accepted(detail=f"speed {levels[body.level]:.0%}")

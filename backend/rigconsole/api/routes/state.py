@@ -20,5 +20,8 @@ def get_state(rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
 
 
 @router.get("/health", summary="Liveness (no token needed)")
-def health(rig: RigDep) -> dict[str, Any]:
-    return {"ok": True, "tick": rig.snapshot().tick}
+async def health(rig: RigDep) -> dict[str, Any]:
+    """``ok`` is false while the control core is down (``core`` says why). Answered on the
+    event loop from the core's shared-memory state: no thread, no lock, no device."""
+    up = rig.core.up
+    return {"ok": up, "tick": rig.snapshot().tick, "core": None if up else rig.core.down_reason}

@@ -1,0 +1,381 @@
+"""The control core: the devices, the servo loop (sole writer of the servo state), the guard,
+the guard's collision world, the motion arbiter and the device poller — everything that moves
+the rig. It runs in its own process (core/process.py); tests may build it in-process with a
+manual clock and call :meth:`CoreService.tick` themselves.
+
+Requests arrive as ``handle(method, kwargs)`` (core/process.py dispatches them from the web
+process); each is checked by the arbiter first. The newest state goes out through ``publish``
+(a seqlock in shared memory) after every tick; events go out through ``post_event``. Neither
+ever waits for the web process.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from rigconsole.clock import Clock
+from rigconsole.collision import CapsuleModel, WorldHolder, WorldSettings
+from rigconsole.collision import world as collision_world
+from rigconsole.config import ConsoleConfig
+from rigconsole.control.commands import (
+    Mode,
+    ServoStatus,
+    StopCommand,
+    TrajectoryCommand,
+    VelocityCommand,
+)
+from rigconsole.control.guard import CollisionGuard, GuardStatus
+from rigconsole.control.loop import LoopSnapshot, ServoLoop
+from rigconsole.control.servo import ServoState, trajectory_index
+from rigconsole.core.arbiter import Action, ArmFlags, MotionArbiter
+from rigconsole.core.devices import PolledDevices
+from rigconsole.core.state import CoreState, PlanRun, SimTruth
+from rigconsole.errors import BadRequest, Refused
+from rigconsole.hardware.errors import DeviceError
+from rigconsole.hardware.registry import Devices
+from rigconsole.kinematics.arm import ArmKinematics
+
+log = logging.getLogger(__name__)
+
+EventSink = Callable[[str, str, dict[str, Any], str], None]  # kind, message, data, role
+_AT_REST_RAD_S = 1e-3
+_TIMING_EVERY = 25
+
+
+class CoreService:
+    def __init__(
+        self,
+        cfg: ConsoleConfig,
+        devices: Devices,
+        clock: Clock,
+        *,
+        post_event: EventSink,
+        publish: Callable[[CoreState], None] | None = None,
+        scheduling: str = "default",
+    ) -> None:
+        self.cfg = cfg
+        self.devices = devices
+        self.clock = clock
+        self.post_event = post_event
+        self.scheduling = scheduling
+        self.started_s = time.monotonic()
+        self.kin = ArmKinematics(cfg.arm)
+        self.capsules = CapsuleModel(cfg.arm, self.kin)
+        g = cfg.guard
+        self.world = WorldHolder(WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m))
+        self.guard = CollisionGuard(g, self.capsules, self.world, clock)
+        self.guard.add_listener(lambda kind, msg, data: post_event(kind, msg, data, ""))
+        self.arbiter = MotionArbiter()
+        self.loop = ServoLoop(cfg.arm, cfg.servo, devices.arm, self.kin, clock, guard=self.guard)
+        self.loop.status_listeners.append(self._on_status)
+        self.polled = PolledDevices(cfg, devices, self._device_event)
+        self._publish = publish
+        self._plan: PlanRun | None = None
+        self._plan_cmd: TrajectoryCommand | None = None
+        self._plan_tick = 0
+        self._operation_error: str | None = None
+        self._last_heartbeat_s: float | None = None
+        self._web_link_ok = True
+        self._timing_cache: dict[str, float] | None = None
+        self._timing_tick = 0
+        sim = devices.sim
+        if sim is not None:
+            self.loop.hooks.append(lambda snap: sim.observe(snap.measured_q_rad))
+        self.loop.hooks.append(self._after_tick)
+
+    # ---- lifecycle -----------------------------------------------------------------------
+    def warm_up(self) -> float:
+        """Compile (or load from numba's cache) every kernel the guard calls, then accept
+        motion. Until then the arbiter answers ``warming_up``."""
+        t0 = time.perf_counter()
+        collision_world.warmup()
+        # one guarded step at rest: the guard's own path (self-clearance batch included)
+        q = self.devices.arm.read_joints()
+        rest = ServoState(q, np.zeros(5))
+        self.guard(rest, rest, np.zeros(5), self.loop.params)
+        self.guard.reset()
+        self.arbiter.set_warm()
+        return time.perf_counter() - t0
+
+    def start(self) -> None:
+        """Connect the serial devices, start the poller and the servo thread (the loop runs
+        from the first moment, refusing motion until warm), then warm up."""
+        self.polled.start()
+        self.loop.start()
+        compile_s = self.warm_up()
+        self.post_event("core_ready", f"control core ready ({compile_s:.2f} s warm-up)",
+                        {"warmup_s": compile_s, "scheduling": self.scheduling}, "")  # fmt: skip
+
+    def close(self) -> None:
+        self.loop.stop()
+        self.polled.close()
+        self.devices.close()
+
+    # ---- what happens after every tick (servo thread: read, decide, publish) --------------
+    def _after_tick(self, snap: LoopSnapshot) -> None:
+        self._watch_web_link()
+        self._watch_plan(snap)
+        if self._publish is not None:
+            self._publish(self.state(snap))
+
+    def _watch_web_link(self) -> None:
+        last = self._last_heartbeat_s
+        if last is None:
+            return
+        ok = time.monotonic() - last <= self.cfg.servo.web_link_timeout_s
+        if self._web_link_ok and not ok:
+            self.loop.command_stop("web_lost")
+            self.post_event("web_link_lost", "no heartbeat from the web process; stopping",
+                            {"timeout_s": self.cfg.servo.web_link_timeout_s}, "")  # fmt: skip
+        elif ok and not self._web_link_ok:
+            self.post_event("web_link_restored", "the web process answers again", {}, "")
+        self._web_link_ok = ok
+
+    def _watch_plan(self, snap: LoopSnapshot) -> None:
+        plan, cmd = self._plan, self._plan_cmd
+        if plan is None or cmd is None or plan.status != "executing":
+            return
+        current = self.loop.current_command()
+        if current is not cmd:
+            at_goal = float(np.max(np.abs(snap.setpoint_q_rad - cmd.q_goal_rad))) < 1e-6
+            if current is None and at_goal:
+                self._end_plan("complete", "", 1.0)
+            else:
+                self._end_plan("aborted", _why(current), None)
+            return
+        report = self.guard.report()
+        fresh = snap.tick > self._plan_tick + 1  # the report is about a tick of this plan
+        if fresh and report is not None and report.status is GuardStatus.STOPPED:
+            self.loop.command_stop("plan")
+            self._end_plan("aborted", f"guard stop: {report.reason}", None)
+
+    def _plan_progress(self) -> float:
+        cmd = self._plan_cmd
+        if cmd is None:
+            return 0.0
+        snap = self.loop.snapshot()
+        k = trajectory_index(cmd, snap.setpoint_q_rad, self.clock.now(), self.loop.params.dt_s)
+        return k / max(1, len(cmd.q_rad) - 1)
+
+    def _end_plan(self, status: str, reason: str, progress: float | None) -> None:
+        plan = self._plan
+        if plan is None:
+            return
+        done = self._plan_progress() if progress is None else progress
+        self._plan = PlanRun(plan.id, status, done, reason)
+        self.arbiter.end_plan(plan.id)
+        self.post_event(f"plan_{status}", f"plan {plan.id} {status}" + (f": {reason}" if reason
+                        else ""), {"id": plan.id}, "")  # fmt: skip
+
+    def _on_status(self, old: ServoStatus, new: ServoStatus, source: str | None) -> None:
+        if new is ServoStatus.STALE:
+            self.post_event("watchdog_stop", "command timed out; decelerating",
+                            {"source": source}, "")  # fmt: skip
+        elif new is ServoStatus.FAULT:
+            self.post_event("device_fault", "arm fault; stopped", {"device": "arm"}, "")
+
+    def _device_event(self, kind: str, message: str, data: dict[str, Any]) -> None:
+        self.post_event(kind, message, data, "")
+
+    # ---- state ---------------------------------------------------------------------------
+    def _timing(self, tick: int) -> dict[str, float]:
+        """Tick timing percentiles, refreshed every ``_TIMING_EVERY`` ticks (they cost more
+        than the rest of the state together)."""
+        if self._timing_cache is None or tick - self._timing_tick >= _TIMING_EVERY:
+            self._timing_cache, self._timing_tick = self.loop.stats.summary(), tick
+        return self._timing_cache
+
+    def flags(self) -> ArmFlags:
+        arm = self.devices.arm
+        return ArmFlags(initialized=arm.initialized, homed=arm.homed)
+
+    def state(self, snap: LoopSnapshot | None = None) -> CoreState:
+        snap = snap or self.loop.snapshot()
+        arm = self.devices.arm
+        world = self.world.current()
+        plan = self._plan
+        if plan is not None and plan.status == "executing":
+            plan = PlanRun(plan.id, plan.status, self._plan_progress(), plan.reason)
+        sim = self.devices.sim
+        truth = None
+        if sim is not None:
+            t = sim.truth()
+            truth = SimTruth(float(t["true_clearance_m"]), int(t["contacts"]),
+                             sim.ptu_emulator.position_rad())  # fmt: skip
+        return CoreState(
+            pid=os.getpid(),
+            started_s=self.started_s,
+            phase=self.arbiter.phase(self.flags()).value,
+            loop=snap,
+            initialized=arm.initialized,
+            homed=arm.homed,
+            busy=arm.busy,
+            operation_error=self._operation_error,
+            gripper_m=arm.read_gripper(),
+            command_id=self.arbiter.plan_id or 0,
+            scan_hold=self.arbiter.scan_id,
+            plan=plan,
+            ptu=self.polled.ptu_state(),
+            ptu_limits_rad=self.polled.ptu_limits_rad,
+            ranges=self.polled.range_state(),
+            guard=self.guard.report(),
+            world_version=world.version,
+            world_points=world.n_points,
+            timing=self._timing(snap.tick),
+            web_link_ok=self._web_link_ok,
+            scheduling=self.scheduling,
+            sim=truth,
+        )
+
+    # ---- requests (from the web process) -------------------------------------------------
+    def handle(self, method: str, kwargs: dict[str, Any]) -> Any:
+        fn = self._handlers().get(method)
+        if fn is None:
+            raise BadRequest(f"unknown core request {method!r}")
+        return fn(**kwargs)
+
+    def _handlers(self) -> dict[str, Callable[..., Any]]:
+        return {
+            "heartbeat": self.heartbeat,
+            "initialize": self.initialize,
+            "home": self.home,
+            "velocity": self.velocity,
+            "stop": self.stop,
+            "set_mode": self.set_mode,
+            "set_speed_level": self.loop.set_speed_level,
+            "gripper": self.gripper,
+            "set_override": self.set_override,
+            "execute": self.execute,
+            "begin_scan": self.begin_scan,
+            "end_scan": self.end_scan,
+            "set_map": self.set_map,
+            "ptu_move": self.ptu_move,
+            "ptu_read": self.polled.ptu_read,
+            "ptu_set_speed": self.polled.ptu_set_speed,
+            "ptu_wait_idle": self.polled.ptu_wait_idle,
+            "ptu_stop": self.polled.ptu_stop,
+            "ranges_read": self.polled.ranges_read,
+            "sim": self.sim_request,
+        }
+
+    def heartbeat(self) -> None:
+        self._last_heartbeat_s = time.monotonic()
+
+    def _check(self, action: Action, source: str) -> None:
+        self.arbiter.check(action, source, self.flags())
+
+    def _run_operation(self, action: Action, role: str, fn: Callable[[], None]) -> None:
+        self.arbiter.begin_operation(action, role, self.flags())
+        self.loop.command_stop(action.value)  # granted: nothing else drives the arm now
+        self._operation_error = None
+        name = action.value
+
+        def run() -> None:
+            try:
+                fn()
+                self.post_event(name, f"{name} complete", {}, role)
+            except Exception as exc:  # a device fault: the arm stays where it is
+                self._operation_error = str(exc)
+                self.post_event("device_fault", f"{name} failed: {exc}", {"device": "arm"}, role)
+            finally:
+                self.arbiter.end_operation()
+
+        threading.Thread(target=run, name=f"core-{name}", daemon=True).start()
+
+    def initialize(self, role: str) -> None:
+        self._run_operation(Action.INITIALIZE, role, self.devices.arm.initialize)
+
+    def home(self, role: str) -> None:
+        # the servo thread re-synchronises itself when the arm is ready again (loop.py)
+        self._run_operation(Action.HOME, role, self.devices.arm.home)
+
+    def velocity(
+        self,
+        mode: str,
+        velocity: tuple[float, float, float, float, float],
+        hold_s: float | None,
+        source: str,
+        seq: int = 0,
+    ) -> float:
+        self._check(Action.JOG, source)
+        cmd = self.loop.command_velocity(Mode(mode), velocity, hold_s=hold_s, source=source,
+                                         seq=seq)  # fmt: skip
+        return cmd.expires_at_s
+
+    def stop(self, source: str) -> None:
+        self.loop.command_stop(source)
+
+    def set_mode(self, mode: str) -> None:
+        self.loop.set_mode(Mode(mode))
+
+    def gripper(self, opening_m: float, source: str) -> float:
+        self._check(Action.GRIPPER, source)
+        return self.devices.arm.set_gripper(opening_m)
+
+    def set_override(self, active: bool, by: str) -> None:
+        if active:
+            self._check(Action.OVERRIDE, by)
+        self.guard.set_override(active, by=by)
+
+    def execute(self, q_rad: np.ndarray[Any, Any], plan_id: int) -> None:
+        """Follow a planned trajectory (K, 5); the arbiter holds the ``plan`` phase until it
+        completes, is replaced by another command, or the guard stops it."""
+        self.arbiter.begin_plan(plan_id, self.flags())
+        cmd = self.loop.command_trajectory(q_rad, plan_id=plan_id)
+        self._plan_cmd, self._plan_tick = cmd, self.loop.snapshot().tick
+        self._plan = PlanRun(plan_id, "executing", 0.0, "")
+
+    def begin_scan(self, scan_id: int) -> tuple[float, ...]:
+        """Hold the arm for a scan: it must be homed and still. Returns the held setpoint."""
+        self._check(Action.SCAN, f"scan:{scan_id}")  # the arbiter's reason comes first
+        snap = self.loop.snapshot()
+        if float(np.max(np.abs(snap.setpoint_qd_rad_s))) > _AT_REST_RAD_S:
+            raise Refused("arm_moving", "the arm is moving: a scan needs it still")
+        if self.polled.ptu_fault:
+            raise DeviceError("ptu", self.polled.ptu_fault)
+        self.arbiter.begin_scan(scan_id, self.flags())
+        self.loop.command_stop(f"scan:{scan_id}")
+        return tuple(float(v) for v in snap.setpoint_q_rad)
+
+    def end_scan(self, scan_id: int) -> None:
+        self.arbiter.end_scan(scan_id)
+
+    def set_map(self, points_m: np.ndarray[Any, Any], map_id: str) -> None:
+        """The guard's copy of the active map; built off the servo thread, swapped in."""
+        self.world.rebuild_async(np.asarray(points_m, dtype=np.float64), map_id=map_id)
+
+    def ptu_move(self, pan_rad: float, tilt_rad: float, source: str) -> tuple[float, float]:
+        self._check(Action.PTU, source)
+        return self.polled.ptu_move(pan_rad, tilt_rad)
+
+    def sim_request(self, action: str, **kw: Any) -> Any:
+        """Simulation only: test and scenario hooks (fault injection, placing the arm)."""
+        sim = self.devices.sim
+        if sim is None:
+            raise Refused("not_simulated", "the rig is not simulated")
+        if action == "ptu_silent":  # the PTU stops answering (on=False: it answers again)
+            sim.ptu_emulator.fail_silently(bool(kw["on"]))
+            return None
+        if action == "place":  # the arm is pushed there; the servo takes it as its setpoint
+            sim.arm.place(np.asarray(kw["q_rad"], dtype=np.float64))
+            self.loop.request_resync()
+            return None
+        raise BadRequest(f"unknown simulation request {action!r}")
+
+
+def _why(cmd: object) -> str:
+    """Why a plan's trajectory is no longer the loop's command."""
+    if isinstance(cmd, StopCommand):
+        return f"stopped ({cmd.source})"
+    if isinstance(cmd, VelocityCommand):
+        return f"a new jog ({cmd.source}) took over"
+    if cmd is None:
+        return "the command was cleared"
+    return f"another command took over ({type(cmd).__name__})"
