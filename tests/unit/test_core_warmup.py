@@ -27,7 +27,7 @@ def test_motion_is_refused_as_warming_up_until_the_kernels_are_ready() -> None:
             (
                 "velocity",
                 {"mode": "joint", "velocity": (0.1, 0, 0, 0, 0), "hold_s": 0.1, "source": "api"},
-            ),  # fmt: skip
+            ),
             ("initialize", {"role": "operator"}),
             ("home", {"role": "operator"}),
             ("gripper", {"opening_m": 0.01, "source": "api"}),
