@@ -15,8 +15,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from rigconsole.mapping.params import ScanConfig
 from rigconsole.operator_config import GamepadConfig, TeleopConfig
+from rigconsole.scan_params import ScanConfig
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 DEFAULT_FILES = (

@@ -12,9 +12,9 @@ import pytest
 
 from rigconsole.clock import MonotonicClock
 from rigconsole.config import load_config
+from rigconsole.core.registry import build_devices
 from rigconsole.core.service import CoreService
 from rigconsole.errors import Refused
-from rigconsole.hardware.registry import build_devices
 
 
 def test_motion_is_refused_as_warming_up_until_the_kernels_are_ready() -> None:
@@ -49,7 +49,7 @@ def test_warm_up_compiles_every_kernel_the_guard_calls_in_a_fresh_process() -> N
         from rigconsole.clock import MonotonicClock
         from rigconsole.config import load_config
         from rigconsole.core.service import CoreService
-        from rigconsole.hardware.registry import build_devices
+        from rigconsole.core.registry import build_devices
         from rigconsole.collision import clearance, self_fast
         cfg = load_config()
         devices = build_devices(cfg, MonotonicClock())

@@ -9,8 +9,8 @@ import numpy as np
 
 from rigconsole.clock import ManualClock
 from rigconsole.config import RangeSensorConfig, load_config
-from rigconsole.hardware.registry import build_devices
-from rigconsole.mapping.calibration_run import (
+from rigconsole.core.registry import build_devices
+from rigconsole.services.calibration import (
     SimFlatTarget,
     default_distances_m,
     record_pairs,

@@ -29,7 +29,7 @@ from rigconsole.mapping.formats import (
     parse_3dmapdata,
     parse_ply_ascii,
 )
-from rigconsole.mapping.params import FilterParams
+from rigconsole.scan_params import FilterParams
 from rigconsole.storage.db import Database
 from rigconsole.storage.scans import ScanStore
 

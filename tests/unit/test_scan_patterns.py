@@ -13,10 +13,9 @@ import pytest
 
 from rigconsole.clock import ManualClock
 from rigconsole.config import ConsoleConfig, load_config
-from rigconsole.hardware.registry import Devices, build_devices
+from rigconsole.core.registry import Devices, build_devices
 from rigconsole.kinematics.arm import ArmKinematics
 from rigconsole.mapping.cloud import base2ptu, readings_to_cloud
-from rigconsole.mapping.params import LocalScanParams, MainScanParams
 from rigconsole.mapping.patterns import (
     SENSOR_PERIOD_S,
     Cancelled,
@@ -30,6 +29,7 @@ from rigconsole.mapping.patterns import (
     run_main,
 )
 from rigconsole.mapping.sensors import Calibration
+from rigconsole.scan_params import LocalScanParams, MainScanParams
 from rigconsole.sim.arm import SimArm
 
 

@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 
 from rigconsole.clock import ManualClock
 from rigconsole.config import ConsoleConfig, Primitive, WorldConfig, load_config
-from rigconsole.hardware.registry import build_devices
+from rigconsole.core.registry import build_devices
 from rigconsole.kinematics.arm import ArmKinematics
 from rigconsole.kinematics.head import base2head
 from rigconsole.mapping.cloud import (
@@ -36,9 +36,9 @@ from rigconsole.mapping.cloud import (
     readings_to_cloud,
     veiling_mask,
 )
-from rigconsole.mapping.params import LocalScanParams, MainScanParams
 from rigconsole.mapping.patterns import ReadingLog, Readings, ScanIO, run_local, run_main
 from rigconsole.mapping.sensors import Calibration
+from rigconsole.scan_params import LocalScanParams, MainScanParams
 from rigconsole.sim.arm import SimArm
 from rigconsole.sim.range_sensor import MAX_RAY_M, Gp2d12Curve, beam_directions
 from rigconsole.sim.world import SimWorld

@@ -12,10 +12,10 @@ from collections.abc import Callable
 from typing import Any
 
 from rigconsole.config import ConsoleConfig
+from rigconsole.core.registry import Devices
 from rigconsole.core.state import DeviceState
 from rigconsole.errors import BadRequest
 from rigconsole.hardware.errors import DeviceError, DeviceTimeout
-from rigconsole.hardware.registry import Devices
 
 POLL_PERIOD_S = 0.1
 RECONNECT_PERIOD_S = 2.0

@@ -27,12 +27,12 @@ from typing import Any
 
 from rigconsole.clock import MonotonicClock, ScaledClock
 from rigconsole.config import ConsoleConfig
+from rigconsole.core.registry import build_devices
 from rigconsole.core.seqlock import SeqlockWriter
 from rigconsole.core.service import CoreService
 from rigconsole.core.state import CoreState
 from rigconsole.errors import BadRequest, Conflict, Refused
 from rigconsole.hardware.errors import DeviceError
-from rigconsole.hardware.registry import build_devices
 
 log = logging.getLogger(__name__)
 
@@ -68,10 +68,13 @@ def raise_priority() -> str:
     return ", ".join(granted)
 
 
-def servo_thread_priority() -> None:
+def servo_thread_priority() -> str:
     """Run in the servo thread: real-time FIFO scheduling where the OS allows it."""
-    with contextlib.suppress(OSError, AttributeError):
+    try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        return "servo thread SCHED_FIFO 10"
+    except (OSError, AttributeError) as exc:
+        return f"servo thread SCHED_OTHER ({exc.__class__.__name__})"
 
 
 def core_main(cfg: ConsoleConfig, conn: Connection) -> None:
@@ -100,7 +103,11 @@ def core_main(cfg: ConsoleConfig, conn: Connection) -> None:
         publish=publish,
         scheduling=scheduling,
     )
-    core.loop.thread_setup = servo_thread_priority
+
+    def setup_servo_thread() -> None:
+        core.scheduling = f"{scheduling}, {servo_thread_priority()}"
+
+    core.loop.thread_setup = setup_servo_thread
     conn.send(("hello", writer.name, os.getpid(), scheduling))
     done = threading.Event()
     sender = threading.Thread(target=_send_loop, args=(conn, outbox, done), daemon=True)

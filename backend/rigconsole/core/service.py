@@ -36,10 +36,10 @@ from rigconsole.control.loop import LoopSnapshot, ServoLoop
 from rigconsole.control.servo import ServoState, trajectory_index
 from rigconsole.core.arbiter import Action, ArmFlags, MotionArbiter
 from rigconsole.core.devices import PolledDevices
+from rigconsole.core.registry import Devices
 from rigconsole.core.state import CoreState, PlanRun, SimTruth
 from rigconsole.errors import BadRequest, Refused
 from rigconsole.hardware.errors import DeviceError
-from rigconsole.hardware.registry import Devices
 from rigconsole.kinematics.arm import ArmKinematics
 
 log = logging.getLogger(__name__)

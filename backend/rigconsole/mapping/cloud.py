@@ -27,9 +27,9 @@ from scipy.spatial import cKDTree
 from rigconsole.config import PtuMount
 from rigconsole.kinematics.arm import ArmKinematics
 from rigconsole.kinematics.head import link3_to_head_zero
-from rigconsole.mapping.params import FilterParams
 from rigconsole.mapping.patterns import Readings
 from rigconsole.mapping.sensors import Calibration
+from rigconsole.scan_params import FilterParams
 
 F64 = NDArray[np.float64]
 Bools = NDArray[np.bool_]

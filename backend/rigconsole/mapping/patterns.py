@@ -31,8 +31,8 @@ from numpy.typing import NDArray
 from rigconsole.clock import Clock
 from rigconsole.hardware.errors import DeviceTimeout
 from rigconsole.hardware.protocols import PanTiltDevice, RangeSensorPair
-from rigconsole.mapping.params import LocalScanParams, MainScanParams
 from rigconsole.mapping.sensors import Calibration
+from rigconsole.scan_params import LocalScanParams, MainScanParams
 
 F64 = NDArray[np.float64]
 logger = logging.getLogger(__name__)

@@ -32,7 +32,6 @@ from rigconsole.clock import Clock
 from rigconsole.errors import BadRequest, Conflict, Refused
 from rigconsole.hardware.errors import DeviceError
 from rigconsole.mapping.cloud import Cloud, base2ptu, filter_cloud, readings_to_cloud
-from rigconsole.mapping.params import LocalScanParams, MainScanParams
 from rigconsole.mapping.patterns import (
     ArmMoved,
     Cancelled,
@@ -42,6 +41,7 @@ from rigconsole.mapping.patterns import (
     run_main,
 )
 from rigconsole.mapping.sensors import Calibration
+from rigconsole.scan_params import LocalScanParams, MainScanParams
 from rigconsole.storage.scans import ScanRecord, ScanStore
 
 if TYPE_CHECKING:
