@@ -16,7 +16,7 @@ from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
 from rigconsole import __version__
-from rigconsole.api import ws_teleop
+from rigconsole.api import viz_proxy, ws_teleop
 from rigconsole.api.auth import TokenAuth, token_from
 from rigconsole.api.errors import install_error_handlers
 from rigconsole.api.routes import events as events_routes
@@ -32,7 +32,6 @@ from rigconsole.rig import RigService
 from rigconsole.settings import Settings
 from rigconsole.storage.db import Database, EventLog
 from rigconsole.video.service import start_video
-from rigconsole.viz import proxy as viz_proxy
 from rigconsole.viz import start_viz
 
 log = logging.getLogger(__name__)
@@ -61,7 +60,7 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
         await asyncio.to_thread(rig.start)
         app.state.rig = rig
         app.state.hub = StateHub(lambda: build_state(rig), cfg.teleop.state_rate_hz)
-        # the 3D view: viser on 127.0.0.1:viser_port, reached through /viz/ (viz/proxy.py)
+        # the 3D view: viser on 127.0.0.1:viser_port, reached through /viz/ (api/viz_proxy.py)
         viz = await asyncio.to_thread(
             start_viz, rig, enabled=settings.viz, port=settings.viser_port
         )

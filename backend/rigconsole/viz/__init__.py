@@ -3,7 +3,7 @@ planned paths, served behind the console's tokens.
 
 - :class:`rigconsole.viz.service.VizService` (imports viser): the server and its update thread.
 - :class:`NullViz`: ``rig.viz`` when the view is off; :class:`PlanView` the planner's seam.
-- :mod:`rigconsole.viz.proxy`: the ``/viz/`` page and WebSocket proxy (auth, read-only).
+- :mod:`rigconsole.api.viz_proxy`: the ``/viz/`` page and WebSocket proxy (auth, read-only).
 """
 
 from rigconsole.viz.null import NullViz, PlanView

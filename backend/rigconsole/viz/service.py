@@ -7,7 +7,7 @@ view: this service *reads* ``rig.loop.snapshot()``, ``rig.guard.report()``,
 ``rig.world.current()`` and the PTU/range readings at ``rate_hz`` (30 Hz) on its own thread,
 paced, sends only what changed, and coalesces everything by construction (one update per
 period, whatever happened in between). viser is bound to 127.0.0.1 only: it has no
-authentication, so viewers reach it through the console's port (:mod:`rigconsole.viz.proxy`).
+authentication, so viewers reach it through the console's port (:mod:`rigconsole.api.viz_proxy`).
 """
 
 from __future__ import annotations

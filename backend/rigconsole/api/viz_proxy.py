@@ -32,6 +32,7 @@ from fastapi import APIRouter, HTTPException, Request, WebSocket, WebSocketDisco
 from fastapi.responses import RedirectResponse, Response
 
 from rigconsole.api.auth import Role, TokenAuth, token_from
+from rigconsole.api.state_hub import TooManyClients
 
 router = APIRouter(include_in_schema=False)
 
@@ -203,7 +204,7 @@ async def viz_socket(ws: WebSocket) -> None:
     hub = app.state.hub  # connection limits per kind (api/state_hub.py)
     try:
         hub.admit("viz", app.state.config.teleop.max_viz_clients)
-    except Exception as exc:  # TooManyClients
+    except TooManyClients as exc:
         await upstream.close()
         await ws.close(code=4429, reason=str(exc))
         return
