@@ -38,6 +38,7 @@ from rigconsole.viz.null import NullViz, PlanView
 log = logging.getLogger(__name__)
 
 Velocity = tuple[float, float, float, float, float]
+COMMAND_REPLY_S = 0.25  # velocity commands come at the gamepad's rate: never block long on one
 
 
 class RigService:
@@ -158,8 +159,11 @@ class RigService:
         self, mode: Mode, velocity: Velocity, *, hold_s: float | None, source: str, seq: int = 0
     ) -> float:
         """A velocity command (REST jog: ``hold_s``; teleop: None, the watchdog timeout)."""
+        # answered on the core's reader thread in well under a millisecond; a core that does
+        # not answer in COMMAND_REPLY_S is as good as gone (the watchdog stops the arm anyway)
         expires: float = self.core.call("velocity", mode=mode.value, velocity=velocity,
-                                        hold_s=hold_s, source=source, seq=seq)  # fmt: skip
+                                        hold_s=hold_s, source=source, seq=seq,
+                                        reply_timeout_s=COMMAND_REPLY_S)  # fmt: skip
         return expires
 
     def command_stop(self, source: str) -> None:

@@ -22,7 +22,7 @@ from rigconsole.viz.geometry import (
     wxyz_from_matrix,
 )
 from rigconsole.viz.layers import PlanLayer, densify
-from rigconsole.viz.proxy import allowed_upstream
+from rigconsole.api.viz_proxy import allowed_upstream
 from rigconsole.viz.scene import COLOR_SLOWING, COLOR_STOPPED, ArmScene, CapsuleStates
 
 CFG = load_config()
