@@ -54,3 +54,24 @@ def test_connections_past_the_cap_are_refused_and_leaving_frees_a_place() -> Non
     hub.leave("state")
     hub.admit("state", 2)
     assert hub.counts == {"state": 2, "teleop": 1}
+
+
+def test_a_client_arriving_after_a_pause_gets_a_fresh_frame_not_the_last_one() -> None:
+    builds = 0
+
+    def build() -> dict[str, int]:
+        nonlocal builds
+        builds += 1
+        return {"frame": builds}
+
+    async def main() -> tuple[str, str]:
+        hub = StateHub(build, rate_hz=200.0)
+        first = (await hub.next_frame(0))[1]
+        await asyncio.sleep(0.2)  # nobody listens: the producer stops after a few frames
+        assert not hub.running
+        later = (await hub.next_frame(0))[1]
+        await hub.close()
+        return first, later
+
+    first, later = asyncio.run(main())
+    assert json.loads(later)["frame"] > json.loads(first)["frame"] + 1

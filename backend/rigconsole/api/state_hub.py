@@ -49,16 +49,25 @@ class StateHub:
         """The first frame newer than ``after`` (its number and its JSON text)."""
         self._listeners += 1
         try:
-            self._ensure_running()
+            if self._ensure_running():  # the last frame is from before a pause: a fresh one
+                after = max(after, self._frame[0])
             async with self._changed:
                 await self._changed.wait_for(lambda: self._frame[0] > after)
                 return self._frame
         finally:
             self._listeners -= 1
 
-    def _ensure_running(self) -> None:
-        if self._task is None or self._task.done():
+    @property
+    def running(self) -> bool:
+        """The producer is building frames (it stops when nobody listens)."""
+        return self._task is not None and not self._task.done()
+
+    def _ensure_running(self) -> bool:
+        """Start the producer if it is not running; True if it was started now."""
+        if not self.running:
             self._task = asyncio.get_running_loop().create_task(self._run())
+            return True
+        return False
 
     async def _run(self) -> None:
         loop = asyncio.get_running_loop()
