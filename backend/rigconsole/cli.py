@@ -45,13 +45,17 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _bench(args: argparse.Namespace) -> int:
-    from rigconsole.bench.registry import BENCHES
+def _bench(args: argparse.Namespace, extra: Sequence[str]) -> int:
+    from rigconsole.bench.registry import BENCHES, WITH_OPTIONS
 
     if args.name not in BENCHES:
         print(f"unknown bench {args.name!r}; known: {', '.join(sorted(BENCHES))}", file=sys.stderr)
         return 2
-    for line in BENCHES[args.name](quick=args.quick):
+    if extra and args.name not in WITH_OPTIONS:
+        print(f"bench {args.name!r} takes only --quick; got {' '.join(extra)}", file=sys.stderr)
+        return 2
+    kwargs = {"argv": list(extra)} if args.name in WITH_OPTIONS else {}
+    for line in BENCHES[args.name](quick=args.quick, **kwargs):
         print(json.dumps(line), flush=True)
     return 0
 
@@ -69,10 +73,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench = sub.add_parser("bench", help="run a benchmark; prints JSON lines")
     bench.add_argument("name")
     bench.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
-    args = parser.parse_args(argv)
+    # a bench's own options (``bench load --seconds 10``) pass through to it
+    args, extra = parser.parse_known_args(argv)
     if args.command == "serve":
+        if extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
         return _serve(args)
-    return _bench(args)
+    return _bench(args, extra)
 
 
 if __name__ == "__main__":

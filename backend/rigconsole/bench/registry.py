@@ -4,7 +4,7 @@ summary with ``"bench": NAME``. Imports are lazy so one bench's dependencies nev
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 Bench = Callable[..., Iterator[dict[str, Any]]]
@@ -63,3 +63,14 @@ def _teleop(*, quick: bool = False) -> Iterator[dict[str, Any]]:
 
 
 BENCHES["teleop"] = _teleop
+
+
+def _load(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str, Any]]:
+    from rigconsole.bench.load import run
+
+    return run(quick=quick, argv=argv)
+
+
+BENCHES["load"] = _load
+# benches with options of their own beyond --quick (see their ``--help``)
+WITH_OPTIONS = frozenset({"load"})
