@@ -158,8 +158,7 @@ async def _phase(srv: Served, name: str, args: argparse.Namespace) -> dict[str, 
                   for _ in range(args.rest_clients)]  # fmt: skip
         tasks.append(asyncio.create_task(motion_driver(url, ramp_s + seconds, stop, c)))
         await asyncio.sleep(ramp_s)  # connections ramp up; the scan starts
-    c.health_ms.clear()
-    c.health_failed = 0
+    c.window_t0 = time.monotonic()
     tasks.append(asyncio.create_task(state_sampler(url, 0.2, stop, samples, seen)))
     t0, cpu0, own0 = time.monotonic(), proctree.cpu_s(srv.pid), sum(os.times()[:2])
     await asyncio.sleep(seconds)
@@ -183,6 +182,7 @@ async def _phase(srv: Served, name: str, args: argparse.Namespace) -> dict[str, 
         "health_ms_max": round(max(c.health_ms), 2) if c.health_ms else None,
         "health_samples": len(c.health_ms),
         "health_failed": c.health_failed,
+        "health_skipped": c.health_skipped,
         "server_cpu_frac": round(cpu / span, 3),
         "server_pids": len(proctree.tree_pids(srv.pid)),
         "bench_cpu_frac": round(own / span, 3),  # the load generator's main process

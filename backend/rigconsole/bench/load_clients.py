@@ -70,6 +70,8 @@ class Counters:
     rest_clients_ok: int = 0  # clients whose every request succeeded
     health_ms: list[float] = field(default_factory=list)
     health_failed: int = 0
+    health_skipped: int = 0  # not sent: max_in_flight requests were still waiting
+    window_t0: float = float("inf")  # measurement window start (monotonic)
     motion: dict[str, int] = field(default_factory=dict)
 
     def bump(self, key: str) -> None:
@@ -123,23 +125,42 @@ async def rest_poller(url: str, token: str, hz: float, stop: asyncio.Event, c: C
     c.rest_clients_ok += failed == 0
 
 
-async def health_sampler(url: str, hz: float, stop: asyncio.Event, c: Counters) -> None:
-    """``GET /api/health`` every 1/hz s on its own connection; latency in ms."""
-    async with httpx.AsyncClient(base_url=url, timeout=10) as http:
-        next_t = time.monotonic()
-        while not stop.is_set():
-            t0 = time.perf_counter()
+async def health_sampler(
+    url: str, hz: float, stop: asyncio.Event, c: Counters, max_in_flight: int = 40
+) -> None:
+    """``GET /api/health`` sent every 1/hz s whether or not the last one has answered (a slow
+    answer must not hide the requests it delays); latency in ms, counted for requests sent
+    after ``c.window_t0``."""
+    limits = httpx.Limits(max_connections=max_in_flight, max_keepalive_connections=max_in_flight)
+    async with httpx.AsyncClient(base_url=url, timeout=30, limits=limits) as http:
+        in_flight: set[asyncio.Task[None]] = set()
+
+        async def one() -> None:
+            t_sent, t0 = time.monotonic(), time.perf_counter()
             try:
                 ok = (await http.get("/api/health")).status_code == 200
             except httpx.HTTPError:
                 ok = False
+            if t_sent < c.window_t0:
+                return
             if ok:
                 c.health_ms.append((time.perf_counter() - t0) * 1000)
             else:
                 c.health_failed += 1
-            next_t = max(next_t + 1.0 / hz, time.monotonic())
+
+        next_t = time.monotonic()
+        while not stop.is_set():
+            if len(in_flight) < max_in_flight:
+                task = asyncio.create_task(one())
+                in_flight.add(task)
+                task.add_done_callback(in_flight.discard)
+            elif time.monotonic() >= c.window_t0:
+                c.health_skipped += 1
+            next_t = max(next_t + 1.0 / hz, time.monotonic() - 1.0)
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), max(0.0, next_t - time.monotonic()))
+        if in_flight:
+            await asyncio.wait(in_flight, timeout=30)
 
 
 async def state_sampler(

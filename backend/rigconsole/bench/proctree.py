@@ -43,6 +43,12 @@ def tree_pids(root: int) -> list[int]:
     return out
 
 
+def start_ticks(pid: int) -> int | None:
+    """When the process started (clock ticks since boot; tells a reused pid apart)."""
+    fields = _stat_fields(pid)
+    return int(fields[19]) if fields is not None else None  # starttime: field 22
+
+
 @dataclass(frozen=True)
 class TreeSample:
     pids: int

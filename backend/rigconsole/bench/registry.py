@@ -71,6 +71,13 @@ def _load(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str
     return run(quick=quick, argv=argv)
 
 
+def _soak(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str, Any]]:
+    from rigconsole.bench.soak import run
+
+    return run(quick=quick, argv=argv)
+
+
 BENCHES["load"] = _load
+BENCHES["soak"] = _soak
 # benches with options of their own beyond --quick (see their ``--help``)
-WITH_OPTIONS = frozenset({"load"})
+WITH_OPTIONS = frozenset({"load", "soak"})

@@ -24,6 +24,7 @@ from typing import Any
 
 import httpx
 
+from rigconsole.bench import proctree
 from rigconsole.bench.live import free_port
 
 OPERATOR = "bench-operator-token-0123456789"
@@ -107,13 +108,19 @@ def wait_ready(url: str, proc: subprocess.Popen[bytes], timeout_s: float = 120.0
 
 
 def stop(proc: subprocess.Popen[bytes], timeout_s: float = 15.0) -> None:
-    """End the server's whole process group (TERM, then KILL after ``timeout_s``)."""
+    """End the server's whole tree: TERM to its process group, KILL after ``timeout_s``; then
+    KILL any descendant seen before that left the group and is still the same process."""
+    tree = [(pid, proctree.start_ticks(pid)) for pid in proctree.tree_pids(proc.pid)]
     with contextlib.suppress(ProcessLookupError):
         os.killpg(proc.pid, signal.SIGTERM)
     with contextlib.suppress(subprocess.TimeoutExpired):
         proc.wait(timeout=timeout_s)
     with contextlib.suppress(ProcessLookupError):  # children that outlived the parent too
         os.killpg(proc.pid, signal.SIGKILL)
+    for pid, started in tree:
+        if started is not None and proctree.start_ticks(pid) == started:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.kill(pid, signal.SIGKILL)
     with contextlib.suppress(subprocess.TimeoutExpired):
         proc.wait(timeout=5)
 
