@@ -40,6 +40,7 @@ import numpy as np
 from rigconsole.bench import proctree
 from rigconsole.bench.load_clients import (
     LOOP_MAX_KEYS,
+    TIMEOUT_RE,
     Counters,
     TickSeen,
     driver_timeouts,
@@ -143,7 +144,7 @@ async def _phase(srv: Served, name: str, args: argparse.Namespace) -> dict[str, 
     url, seconds, loaded = srv.url, args.seconds, name == "loaded"
     stop, c, seen = asyncio.Event(), Counters(), TickSeen()
     samples: list[dict[str, Any]] = []
-    after = await last_event_id(url)
+    after, log0 = await last_event_id(url), srv.log_size()
     tasks = [asyncio.create_task(health_sampler(url, 20.0, stop, c))]
     viewers = None
     ramp_s = 0.0
@@ -170,6 +171,7 @@ async def _phase(srv: Served, name: str, args: argparse.Namespace) -> dict[str, 
     with contextlib.suppress(TimeoutError):
         await asyncio.wait_for(asyncio.gather(*tasks, return_exceptions=True), 40)
     faults = await driver_timeouts(url, after)
+    log_lines = [x for x in srv.log_since(log0).splitlines() if TIMEOUT_RE.search(x)]
     row: dict[str, Any] = {
         "phase": name,
         "window_s": round(span, 1),
@@ -177,6 +179,10 @@ async def _phase(srv: Served, name: str, args: argparse.Namespace) -> dict[str, 
         "driver_timeouts": faults["timeouts"],
         "device_faults": faults["device_faults"],
         "driver_timeout_examples": faults["examples"],
+        # the server logs a fault when a device goes from healthy to faulted (one event per
+        # episode); its log may say more (a scan's reads), so count those lines too
+        "driver_timeout_log_lines": len(log_lines),
+        "driver_timeout_log_examples": [x[-160:] for x in log_lines[:3]],
         "health_ms_p50": _pct(c.health_ms, 50),
         "health_ms_p99": _pct(c.health_ms, 99),
         "health_ms_max": round(max(c.health_ms), 2) if c.health_ms else None,
@@ -246,6 +252,7 @@ def _summary(idle: dict[str, Any], loaded: dict[str, Any], cpu: dict[str, Any]) 
         "tick_rate_hz_loaded": loaded.get("tick_rate_hz"),
         "driver_timeouts_idle": idle["driver_timeouts"],
         "driver_timeouts_loaded": loaded["driver_timeouts"],
+        "driver_timeout_log_lines_loaded": loaded["driver_timeout_log_lines"],
         "health_ms_p99_idle": idle.get("health_ms_p99"),
         "health_ms_p50_loaded": loaded.get("health_ms_p50"),
         "health_ms_p99_loaded": loaded.get("health_ms_p99"),
@@ -259,7 +266,8 @@ def _summary(idle: dict[str, Any], loaded: dict[str, Any], cpu: dict[str, Any]) 
     s["targets"] = {
         "period_ms_p99_loaded_le_12": le(p99l, TARGETS["period_ms_p99"]),
         "tick_ms_max_loaded_le_30": le(s["tick_ms_max_loaded"], TARGETS["tick_ms_max"]),
-        "driver_timeouts_loaded_0": s["driver_timeouts_loaded"] == 0,
+        "driver_timeouts_loaded_0": s["driver_timeouts_loaded"] == 0
+        and s["driver_timeout_log_lines_loaded"] == 0,
         "health_ms_p99_loaded_le_50": le(hl, TARGETS["health_ms_p99"]),
         "idle_cpu_frac_le_0_05": le(s["idle_cpu_frac"], TARGETS["idle_cpu"]),
     }

@@ -21,6 +21,8 @@ from rigconsole.bench.served import OPERATOR, auth, ws_connect
 
 # the state's loop block as starlette's send_json writes it: "tick":N,"t_s":X
 _TICK_RE = re.compile(rb'"tick":\s*(\d+),\s*"t_s":\s*([-+0-9.eE]+)')
+# a driver that waited in vain: "no reply to 'PP' within 0.5 s", "no prompt within 0.5 s after"
+TIMEOUT_RE = re.compile(r"no (reply|prompt|answer)|time[d ]?out|within [0-9.]+ ?s", re.I)
 LOOP_MAX_KEYS = ("tick_ms_max", "period_ms_max")
 # two reachable goals near each other: the scan pose and the same with the base turned
 GOALS: tuple[dict[str, Any], ...] = (
@@ -237,7 +239,8 @@ async def motion_driver(url: str, window_s: float, stop: asyncio.Event, c: Count
 
 
 async def driver_timeouts(url: str, after_id: int) -> dict[str, Any]:
-    """``device_fault`` events after ``after_id`` whose message says no reply / timeout."""
+    """``device_fault`` events after ``after_id`` whose message says the driver waited in vain
+    (no reply / no prompt within its timeout)."""
     timeouts: list[str] = []
     faults = 0
     last = after_id
@@ -249,7 +252,7 @@ async def driver_timeouts(url: str, after_id: int) -> dict[str, Any]:
                     continue
                 faults += 1
                 msg = str(e.get("message", ""))
-                if "no reply" in msg or "timeout" in msg.lower() or "timed out" in msg:
+                if TIMEOUT_RE.search(msg):
                     timeouts.append(msg[:120])
             if not page["events"]:
                 break

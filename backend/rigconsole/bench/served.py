@@ -65,6 +65,22 @@ class Served:
         return self.url.removeprefix("http://")
 
     @property
+    def log_path(self) -> Path:
+        return self.tmp / "server.log"
+
+    def log_size(self) -> int:
+        with contextlib.suppress(OSError):
+            return self.log_path.stat().st_size
+        return 0
+
+    def log_since(self, offset: int) -> str:
+        """The server's output (stdout + stderr) from byte ``offset`` on."""
+        with contextlib.suppress(OSError), self.log_path.open("rb") as f:
+            f.seek(offset)
+            return f.read().decode(errors="replace")
+        return ""
+
+    @property
     def db_path(self) -> Path:
         return self.tmp / "bench.db"
 
@@ -126,7 +142,7 @@ def stop(proc: subprocess.Popen[bytes], timeout_s: float = 15.0) -> None:
 
 
 @contextlib.contextmanager
-def serve(opts: ServerOptions, *, log_name: str = "server.log") -> Iterator[Served]:
+def serve(opts: ServerOptions) -> Iterator[Served]:
     """Start the server on free loopback ports in a temporary directory; always stop it."""
     with tempfile.TemporaryDirectory(prefix="rigconsole-bench-") as tmp_dir:
         tmp = Path(tmp_dir)
@@ -135,7 +151,7 @@ def serve(opts: ServerOptions, *, log_name: str = "server.log") -> Iterator[Serv
         if opts.fast_homing:
             config = tmp / "bench.toml"
             config.write_text(FAST_HOMING_TOML)
-        with (tmp / log_name).open("wb") as log:
+        with (tmp / "server.log").open("wb") as log:
             proc = subprocess.Popen(
                 _command(opts, port, config),
                 cwd=opts.cwd,
@@ -152,10 +168,8 @@ def serve(opts: ServerOptions, *, log_name: str = "server.log") -> Iterator[Serv
                 stop(proc)
 
 
-def log_tail(served: Served, lines: int = 20, log_name: str = "server.log") -> list[str]:
-    with contextlib.suppress(OSError):
-        return (served.tmp / log_name).read_text(errors="replace").splitlines()[-lines:]
-    return []
+def log_tail(served: Served, lines: int = 20) -> list[str]:
+    return served.log_since(max(0, served.log_size() - 20_000)).splitlines()[-lines:]
 
 
 def home(url: str, timeout_s: float = 90.0) -> None:

@@ -9,8 +9,9 @@ process tree is read from /proc: RSS, open fds, threads; beside them the SQLite 
 (db, -wal) and the servo period p99 from the state.
 
 Summary: ``rss_slope_mb_per_h`` (least squares after a warm-up of 5 minutes, or 1/3 of the
-run when shorter), ``fd_growth`` and ``thread_growth`` (the last post-warm-up sample minus the
-first), ``period_ms_p99_max`` (and its ratio to the first post-warm-up sample), with targets.
+run when shorter), ``fd_growth`` and ``thread_growth`` (the median of the last three samples
+minus that of the first three after warm-up: a thread still exiting from the last client does
+not count), ``period_ms_p99_max`` (and its ratio to the first post-warm-up sample), with targets.
 """
 
 from __future__ import annotations
@@ -69,9 +70,11 @@ async def _sample(srv: Served, http: httpx.AsyncClient, gate: Gate, t0: float) -
     try:
         await asyncio.sleep(1.0)  # closed connections' teardown on the server
         tree = proctree.sample(srv.pid)
-        loop: dict[str, Any] = {}
+        state: dict[str, Any] = {}
         with contextlib.suppress(httpx.HTTPError, ValueError):
-            loop = dict((await http.get("/api/state")).json().get("loop") or {})
+            state = (await http.get("/api/state")).json()
+        loop = dict(state.get("loop") or {})
+        video = state.get("video") or {}
     finally:
         gate.open.set()
     db = srv.db_path
@@ -87,6 +90,8 @@ async def _sample(srv: Served, http: httpx.AsyncClient, gate: Gate, t0: float) -
         "period_ms_p99": loop.get("period_ms_p99"),
         "overruns": loop.get("overruns"),
         "quiet": quiet,
+        # peers the server still holds with no viewer connected (should be 0)
+        "video_peers": len(video["clients"]) if isinstance(video.get("clients"), list) else None,
     }
 
 
@@ -126,6 +131,11 @@ def summarize(rows: list[dict[str, Any]], minutes: float, warmup_min: float) -> 
     """The soak's figures from its samples (rows with ``t_min``), after the warm-up."""
     post = [r for r in rows if r["t_min"] >= warmup_min - 1e-6] or rows[-2:]
     first, last = post[0], post[-1]
+    k = max(1, min(3, len(post) // 3))  # growth: median of the last k against the first k
+
+    def growth(key: str) -> int:
+        return int(np.median([r[key] for r in post[-k:]]) - np.median([r[key] for r in post[:k]]))
+
     slope = _slope_per_h([r["t_min"] for r in post], [r["rss_mb"] for r in post])
     p99s = [float(r["period_ms_p99"]) for r in post if r.get("period_ms_p99") is not None]
     s: dict[str, Any] = {
@@ -137,9 +147,10 @@ def summarize(rows: list[dict[str, Any]], minutes: float, warmup_min: float) -> 
         "rss_mb_after_warmup": first["rss_mb"],
         "rss_mb_last": last["rss_mb"],
         "rss_slope_mb_per_h": round(slope, 2) if slope is not None else None,
-        "fd_growth": last["fds"] - first["fds"],
+        "fd_growth": growth("fds"),
         "fds_after_warmup": first["fds"],
-        "thread_growth": last["threads"] - first["threads"],
+        "thread_growth": growth("threads"),
+        "growth_window_samples": k,
         "threads_after_warmup": first["threads"],
         "db_growth_bytes": last["db_bytes"] - first["db_bytes"],
         "wal_bytes_max": max(r["wal_bytes"] for r in rows),

@@ -38,6 +38,9 @@ _INT = re.compile(r"[-+]?\d+")
 _CRLF = b"\r\n"
 _EPS = 1e-9
 _MAX_TOKEN = 64
+# the last command tokens kept for tests; the device poller sends several a second for as long
+# as the console runs, so 10,000 took ~25 min to fill and showed as RSS growth in a soak
+COMMANDS_KEPT = 1_000
 _POWER_WORDS = {"R": "REGULAR", "H": "HIGH", "L": "LOW", "O": "OFF"}
 
 
@@ -93,7 +96,7 @@ class PtuD46Emulator:
     """The PTU-D46 behind its serial port. Limits and rates in positions, positions/s (/s^2).
 
     Fault injection: :meth:`fail_silently`, :meth:`fail_garbage`, :meth:`power_cycle`.
-    ``commands`` records every command token received (for tests).
+    ``commands`` records the last ``COMMANDS_KEPT`` command tokens received (for tests).
     """
 
     def __init__(
@@ -135,7 +138,7 @@ class PtuD46Emulator:
         self._buf = bytearray()
         self._pending_out = bytearray()
         self._rng = random.Random(seed)
-        self.commands: deque[str] = deque(maxlen=10_000)
+        self.commands: deque[str] = deque(maxlen=COMMANDS_KEPT)
         self._axis_ops: dict[str, Callable[[_Axis, int | None], str]] = {
             "P": self._op_position, "O": self._op_offset, "S": self._op_speed,
             "A": self._op_accel, "B": self._op_base, "U": self._op_upper, "L": self._op_lower,
