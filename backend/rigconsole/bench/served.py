@@ -162,8 +162,13 @@ def serve(opts: ServerOptions) -> Iterator[Served]:
             )
             try:
                 url = f"http://127.0.0.1:{port}"
-                wait_ready(url, proc)
-                yield Served(url, proc.pid, tmp, proc, viser_port)
+                served = Served(url, proc.pid, tmp, proc, viser_port)
+                try:
+                    wait_ready(url, proc)
+                except RuntimeError as exc:
+                    tail = " | ".join(log_tail(served, 8))
+                    raise RuntimeError(f"{exc}; the server's last lines: {tail}") from None
+                yield served
             finally:
                 stop(proc)
 
