@@ -256,6 +256,8 @@ def _summary(idle: dict[str, Any], loaded: dict[str, Any], cpu: dict[str, Any]) 
         "health_ms_p99_idle": idle.get("health_ms_p99"),
         "health_ms_p50_loaded": loaded.get("health_ms_p50"),
         "health_ms_p99_loaded": loaded.get("health_ms_p99"),
+        "health_skipped_loaded": loaded.get("health_skipped"),  # 40 still in flight: not sent
+        "ws_state_msgs_per_s_per_client": loaded["ws_state"]["msgs_per_s_per_client"],  # of 30
         "idle_cpu_frac": cpu["idle_cpu_frac"],
         "server_cpu_frac_loaded": loaded.get("server_cpu_frac"),
     }
