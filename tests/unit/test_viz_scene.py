@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import viser
 
+from rigconsole.api.viz_proxy import allowed_upstream
 from rigconsole.collision import CapsuleModel, point_segment_distance
 from rigconsole.config import load_config
 from rigconsole.control.guard import GuardReport, GuardStatus
@@ -22,7 +23,6 @@ from rigconsole.viz.geometry import (
     wxyz_from_matrix,
 )
 from rigconsole.viz.layers import PlanLayer, densify
-from rigconsole.api.viz_proxy import allowed_upstream
 from rigconsole.viz.scene import COLOR_SLOWING, COLOR_STOPPED, ArmScene, CapsuleStates
 
 CFG = load_config()
