@@ -7,23 +7,29 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from collections.abc import AsyncIterator
+import time
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
+from typing import Any
 
 from fastapi import FastAPI, WebSocket, WebSocketDisconnect
-from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from rigconsole import __version__
 from rigconsole.api import ws_teleop
-from rigconsole.api.auth import TokenAuth, token_from
+from rigconsole.api.auth import TokenAuth
+from rigconsole.api.docs import install_docs
 from rigconsole.api.errors import install_error_handlers
+from rigconsole.api.gate import AuthGate, OriginPolicy, principal_of
 from rigconsole.api.routes import events as events_routes
 from rigconsole.api.routes import guard, ptu, robot, state
 from rigconsole.api.routes import plans as plans_routes
 from rigconsole.api.routes import scans as scans_routes
+from rigconsole.api.routes import session as session_routes
 from rigconsole.api.routes import video as video_routes
+from rigconsole.api.sessions import SessionStore
 from rigconsole.api.state import build_state
 from rigconsole.clock import Clock, MonotonicClock, ScaledClock
 from rigconsole.config import ConsoleConfig, load_config
@@ -56,7 +62,13 @@ def make_sim_clock(cfg: ConsoleConfig) -> Clock:
     return MonotonicClock() if scale == 1.0 else ScaledClock(scale)
 
 
-def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> FastAPI:
+def create_app(
+    settings: Settings,
+    *,
+    config: ConsoleConfig | None = None,
+    session_clock: Callable[[], float] = time.time,
+) -> FastAPI:
+    """``session_clock``: wall-clock seconds for session and ticket expiry (tests fake it)."""
     settings, _ = settings.with_generated_tokens()
     cfg = config or effective_config(settings)
 
@@ -91,15 +103,38 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
         title="rigconsole",
         version=__version__,
         description="Operator console for a remotely operated inspection arm. SI units and "
-        "radians throughout; every command needs the operator token.",
+        "radians throughout; every command needs the operator token (Authorization: Bearer) "
+        "or an operator session (POST /api/session).",
         lifespan=lifespan,
+        docs_url=None,  # /docs: Swagger UI from vendored files (api/docs.py)
+        redoc_url=None,
     )
     app.state.auth = TokenAuth(settings.operator_token, settings.supervisor_token)
+    sessions = app.state.sessions = SessionStore(
+        ttl_s=cfg.sessions.ttl_s,
+        ticket_ttl_s=cfg.sessions.ticket_ttl_s,
+        max_sessions=cfg.sessions.max_sessions,
+        clock=session_clock,
+    )
+
+    def report(kind: str, message: str, data: dict[str, Any]) -> None:
+        app.state.rig.events.post(kind, message, data=data)  # app.state.rig: the lifespan
+
+    # credentials before any body is read, secrets out of URLs, Origin checks (api/gate.py)
+    app.add_middleware(
+        AuthGate,
+        tokens=app.state.auth,
+        sessions=sessions,
+        origins=OriginPolicy(cfg.sessions.allowed_origins),
+        report=report,
+    )
+    install_docs(app)
     app.state.settings = settings
     app.state.config = cfg
     install_error_handlers(app)
     plans_routes.install_plan_errors(app)  # planning refusals: reason code + details
     app.include_router(plans_routes.router, prefix="/api")
+    app.include_router(session_routes.router, prefix="/api")  # login, logout, tickets
     for module in (state, robot, ptu, guard, events_routes, scans_routes, video_routes):
         app.include_router(module.router, prefix="/api")
     app.state.viz = None
@@ -110,21 +145,17 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
 
     @app.get("/", response_class=FileResponse, include_in_schema=False)
     def index() -> FileResponse:
-        """The operator console (frontend/operator.html; token in ?token= or a login field)."""
+        """The operator console (frontend/operator.html): public, it is also the login page;
+        a token after ``#token=`` is exchanged for a session cookie, then cleared."""
         return FileResponse(FRONTEND_DIR / "operator.html", headers={"Cache-Control": "no-cache"})
-
-    @app.get("/state-view", response_class=HTMLResponse, include_in_schema=False)
-    def state_view() -> str:
-        return _INDEX_HTML
 
     # the page's ES modules, styles and the stub video module (no build step, no CDN)
     app.mount("/static", StaticFiles(directory=FRONTEND_DIR), name="static")
 
     @app.websocket("/ws/state")
     async def ws_state(ws: WebSocket) -> None:
-        """State out at 30 Hz to any valid token (operator or supervisor)."""
-        token = token_from(ws.headers.get("authorization"), ws.query_params.get("token"))
-        if app.state.auth.role_for(token) is None:
+        """State out at 30 Hz to any operator or supervisor (api/gate.py checked who)."""
+        if principal_of(ws.scope) is None:
             await ws.close(code=4401, reason="a valid token is required")
             return
         await ws.accept()
@@ -140,4 +171,3 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
 
 
 FRONTEND_DIR = Path(__file__).resolve().parents[2] / "frontend"
-_INDEX_HTML = (FRONTEND_DIR / "index.html").read_text(encoding="utf-8")

@@ -36,13 +36,24 @@ def _serve(args: argparse.Namespace) -> int:
     base = f"http://{settings.host}:{settings.port}"
     note = "generated for this run" if generated else "from the environment"
     print(f"rigconsole {base}  (tokens {note})", flush=True)
-    print(f"  operator:   {base}/?token={settings.operator_token}", flush=True)
-    print(f"  supervisor: {base}/?token={settings.supervisor_token}", flush=True)
-    print(f"  API docs:   {base}/docs", flush=True)
-    if settings.viz:  # full-screen 3D view, read-only, through this port (viser: loopback only)
-        print(f"  3D view:    {base}/viz/?token={settings.supervisor_token}", flush=True)
+    for line in page_urls(base, settings.operator_token, settings.supervisor_token, settings.viz):
+        print(line, flush=True)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
     return 0
+
+
+def page_urls(base: str, operator_token: str, supervisor_token: str, viz: bool) -> list[str]:
+    """The ready-to-click URLs. The token goes after ``#``: a fragment never leaves the
+    browser (no request line, no access log, no Referer); the page exchanges it for a
+    session cookie and clears it (frontend/session.js)."""
+    lines = [
+        f"  operator:   {base}/#token={operator_token}",
+        f"  supervisor: {base}/#token={supervisor_token}",
+        f"  API docs:   {base}/docs",
+    ]
+    if viz:  # full-screen 3D view, read-only, through this port (viser: loopback only)
+        lines.append(f"  3D view:    {base}/#token={supervisor_token}&view=3d")
+    return lines
 
 
 def _bench(args: argparse.Namespace) -> int:

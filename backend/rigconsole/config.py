@@ -16,7 +16,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from rigconsole.mapping.params import ScanConfig
-from rigconsole.operator_config import GamepadConfig, TeleopConfig
+from rigconsole.operator_config import GamepadConfig, SessionConfig, TeleopConfig
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 DEFAULT_FILES = (
@@ -29,6 +29,7 @@ DEFAULT_FILES = (
     "teleop.toml",
     "gamepad.toml",
     "scan.toml",
+    "sessions.toml",
 )
 
 Vec3 = tuple[float, float, float]
@@ -392,6 +393,7 @@ class ConsoleConfig(_Frozen):
     teleop: TeleopConfig = TeleopConfig()
     scan: ScanConfig = ScanConfig()  # config/scan.toml
     gamepad: GamepadConfig  # config/gamepad.toml
+    sessions: SessionConfig = SessionConfig()  # config/sessions.toml
 
     @model_validator(mode="after")
     def _guard_off_only_in_simulation(self) -> ConsoleConfig:

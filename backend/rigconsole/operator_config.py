@@ -1,5 +1,6 @@
 """Config models for the operator console: the teleop channel and control lease
-(``config/teleop.toml``) and the site's default gamepad mapping (``config/gamepad.toml``).
+(``config/teleop.toml``), the site's default gamepad mapping (``config/gamepad.toml``) and the
+login sessions (``config/sessions.toml``).
 
 Kept beside ``config.py`` (which layers and validates every file) so that module stays small.
 Axis and button numbers are indices of the W3C "standard" gamepad mapping.
@@ -8,8 +9,9 @@ Axis and button numbers are indices of the W3C "standard" gamepad mapping.
 from __future__ import annotations
 
 from typing import Annotated
+from urllib.parse import urlsplit
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 ACTIONS = (
     "gripper",
@@ -47,6 +49,29 @@ class TeleopConfig(_Frozen):
     # by more than the deadband (the PTU's serial link is 9600 baud)
     head_rate_hz: Annotated[float, Field(gt=0, le=30)] = 10.0
     head_deadband_rad: Annotated[float, Field(ge=0, le=0.2)] = 0.01
+
+
+class SessionConfig(_Frozen):
+    """Login sessions (api/sessions.py): a page exchanges its token once for a cookie."""
+
+    # a session ends this long after login, used or not (seconds; a shift is ~12 h)
+    ttl_s: Annotated[float, Field(ge=60, le=7 * 24 * 3600)] = 12 * 3600.0
+    # a WebSocket ticket is valid once, for this long (seconds)
+    ticket_ttl_s: Annotated[float, Field(gt=0, le=300)] = 30.0
+    # at most this many live sessions (the oldest is dropped), so logins cannot fill memory
+    max_sessions: Annotated[int, Field(ge=1, le=100_000)] = 1000
+    # browser origins allowed besides the console's own, e.g. "https://rig.example:8443"
+    allowed_origins: list[str] = []
+
+    @field_validator("allowed_origins")
+    @classmethod
+    def _origins(cls, v: list[str]) -> list[str]:
+        for origin in v:
+            parts = urlsplit(origin)
+            bare = not (parts.path or parts.query or parts.fragment or parts.username)
+            if parts.scheme not in ("http", "https") or not parts.hostname or not bare:
+                raise ValueError(f"{origin!r} is not an origin (scheme://host[:port], no path)")
+        return [o.lower() for o in v]
 
 
 class Channel(_Frozen):

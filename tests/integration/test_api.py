@@ -42,15 +42,9 @@ def test_state_has_the_fixed_shape(client: TestClient) -> None:
 def test_no_token_is_refused_with_401_and_a_reason(client: TestClient) -> None:
     r = client.get("/api/state")
     assert r.status_code == 401
-    assert "token" in r.json()["detail"]
+    assert r.json()["error"] == "unauthorized" and "Bearer" in r.json()["detail"]
     assert client.get("/api/state", headers={"Authorization": "Bearer nope"}).status_code == 401
     assert client.get("/api/health").status_code == 200
-
-
-def test_token_in_the_query_is_accepted(client: TestClient) -> None:
-    from support.app import SUPERVISOR
-
-    assert client.get(f"/api/state?token={SUPERVISOR}").status_code == 200
 
 
 @pytest.mark.parametrize(

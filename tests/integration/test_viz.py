@@ -1,5 +1,5 @@
 """The 3D view in the running console: scene nodes after start-up, a map, a scan and a plan
-(through viser's server-side scene API), the token check, and the read-only WebSocket proxy."""
+(through viser's server-side scene API), the credential checks, the read-only WebSocket proxy."""
 
 from __future__ import annotations
 
@@ -102,18 +102,18 @@ def test_plan_shows_through_rig_viz_and_clears(tmp_path: Path) -> None:
         assert _node(viz, "/plan/tcp_path") is None
 
 
-def test_viz_page_refuses_without_token_and_serves_operator_and_supervisor(
+def test_viz_page_refuses_without_credentials_and_serves_operator_and_supervisor(
     tmp_path: Path,
 ) -> None:
     with console(tmp_path) as client:
         assert client.get("/viz/").status_code == 401
-        assert client.get("/viz/?token=not-a-token-at-all").status_code == 401
+        assert client.get(f"/viz/?token={SUPERVISOR}").status_code == 401  # never in a URL
         for token in (SUPERVISOR, OPERATOR):
-            r = client.get(f"/viz/?token={token}")
+            r = client.get("/viz/", headers={"Authorization": f"Bearer {token}"})
             assert r.status_code == 200 and "<title>Viser</title>" in r.text
-            assert "rigconsole_viz" in r.headers["set-cookie"]
-            assert "httponly" in r.headers["set-cookie"].lower()
-        redirect = client.get(f"/viz?token={SUPERVISOR}", follow_redirects=False)
+        assert client.post("/api/session", json={"token": SUPERVISOR}).status_code == 200
+        assert client.get("/viz/").status_code == 200  # the page's session cookie
+        redirect = client.get("/viz?hideViserLogo", follow_redirects=False)
         assert redirect.status_code == 307 and redirect.headers["location"].startswith("/viz/?")
 
 
@@ -123,7 +123,10 @@ def test_viz_off_leaves_a_no_op_plan_view(tmp_path: Path) -> None:
         rig = client.app.state.rig  # type: ignore[attr-defined]
         assert isinstance(rig.viz, NullViz)
         rig.viz.show_plan(np.zeros((2, 5)))
-        assert client.get(f"/viz/?token={SUPERVISOR}").status_code == 503
+        assert (
+            client.get("/viz/", headers={"Authorization": f"Bearer {SUPERVISOR}"}).status_code
+            == 503
+        )
 
 
 def _camera_message() -> bytes:
@@ -146,17 +149,22 @@ async def _probe(ws_url: str, **kw: Any) -> tuple[int, bytes | None]:
 
 
 @pytest.mark.timeout(60)
-def test_viz_socket_needs_a_token_and_forwards_only_camera_messages(tmp_path: Path) -> None:
+def test_viz_socket_needs_a_session_or_token_and_forwards_only_camera_messages(
+    tmp_path: Path,
+) -> None:
     with live_server(settings(tmp_path)) as (base, app):
         ws_base = base.replace("http", "ws") + "/viz"
         with pytest.raises(websockets.InvalidStatus):
             asyncio.run(_probe(ws_base))
-        page = httpx.get(f"{base}/viz/?token={SUPERVISOR}")
-        cookie = {"Cookie": f"rigconsole_viz={page.cookies['rigconsole_viz']}"}
+        with pytest.raises(websockets.InvalidStatus):  # a token in the URL is not accepted
+            asyncio.run(_probe(f"{ws_base}?token={SUPERVISOR}"))
+        login = httpx.post(f"{base}/api/session", json={"token": SUPERVISOR})
+        cookie = {"Cookie": f"rigconsole_session={login.cookies['rigconsole_session']}"}
         with pytest.raises(websockets.InvalidStatus):  # the session cookie from another site
             asyncio.run(_probe(ws_base, origin="http://evil.example", additional_headers=cookie))
         asyncio.run(_probe(ws_base, origin=base, additional_headers=cookie))  # the page itself
-        _, first = asyncio.run(_probe(f"{ws_base}?token={SUPERVISOR}"))
+        bearer = {"Authorization": f"Bearer {SUPERVISOR}"}
+        _, first = asyncio.run(_probe(ws_base, additional_headers=bearer))
         assert first is not None and len(first) > 1000  # the scene replay
         viz = app.state.viz
         wait_for(lambda: viz.proxy_dropped.get("GuiUpdateMessage") == 2, timeout_s=5)

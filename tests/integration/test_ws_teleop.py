@@ -41,7 +41,9 @@ class Conn:
 
 
 def connect(client: TestClient, token: str = OPERATOR, label: str = "") -> Any:
-    return client.websocket_connect(f"/ws/teleop?token={token}&label={label}")
+    return client.websocket_connect(
+        f"/ws/teleop?label={label}", headers={"Authorization": f"Bearer {token}"}
+    )
 
 
 def test_teleop_refuses_connections_without_a_valid_token(client: TestClient) -> None:
@@ -175,7 +177,7 @@ def test_console_config_serves_the_site_gamepad_mapping(client: TestClient) -> N
     assert len(cfg["gamepad"]["joint"]) == 5 and "main_scan" in cfg["gamepad"]["buttons"]
     schema = client.get("/api/teleop/schema", headers=OP).json()
     assert schema["version"] == 1
-    page = client.get("/?token=x")
+    page = client.get("/")
     assert page.status_code == 200 and 'id="video-area"' in page.text
 
 

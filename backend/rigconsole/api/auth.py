@@ -1,17 +1,30 @@
-"""Bearer-token auth with two roles: operators command, supervisors read.
+"""Who is calling: two roles (operators command, supervisors read) and how they proved it.
 
-A token comes as ``Authorization: Bearer <token>`` or ``?token=`` (for WebSocket and page URLs).
+Programs send a long-lived token as ``Authorization: Bearer <token>``; pages exchange it once
+for a session cookie (api/sessions.py); a WebSocket client that cannot send the cookie uses a
+single-use ticket. A token in a URL's query is never accepted (URLs end up in logs).
 """
 
 from __future__ import annotations
 
 import hmac
+from dataclasses import dataclass
 from enum import StrEnum
+from typing import Literal
 
 
 class Role(StrEnum):
     OPERATOR = "operator"
     SUPERVISOR = "supervisor"
+
+
+@dataclass(frozen=True)
+class Principal:
+    """An authenticated caller: the role, how it was proved, and the session if there is one."""
+
+    role: Role
+    via: Literal["bearer", "session", "ticket"]
+    session_id: str | None = None
 
 
 class TokenAuth:
@@ -26,15 +39,16 @@ class TokenAuth:
         found: Role | None = None
         for known, role in self._tokens:
             # compare every token, constant time, so timing does not reveal which matched
-            if hmac.compare_digest(known.encode(), token.encode()):
+            if hmac.compare_digest(known.encode(), token.encode("utf-8", "surrogatepass")):
                 found = role
         return found
 
 
-def token_from(authorization: str | None, query_token: str | None) -> str | None:
-    if authorization:
-        scheme, _, value = authorization.partition(" ")
-        if scheme.lower() == "bearer" and value.strip():
-            return value.strip()
+def bearer_token(authorization: str | None) -> str | None:
+    """The token of an ``Authorization: Bearer <token>`` header, else None."""
+    if not authorization:
         return None
-    return query_token or None
+    scheme, _, value = authorization.partition(" ")
+    if scheme.lower() == "bearer" and value.strip():
+        return value.strip()
+    return None

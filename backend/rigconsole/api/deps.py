@@ -1,16 +1,25 @@
-"""Dependency aliases: the rig service, the caller's role, operator-only routes."""
+"""Dependency aliases: the rig service, the caller's role, operator-only routes.
+
+Credentials are checked before the body is read, by the ASGI middleware in api/gate.py; these
+dependencies read the :class:`Principal` it found (and refuse if there is none: fail closed).
+The security schemes here only describe the credentials in OpenAPI."""
 
 from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import Depends, Header, HTTPException, Query, Request, status
-from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from fastapi import Depends, Header, HTTPException, Request, status
+from fastapi.security import APIKeyCookie, HTTPAuthorizationCredentials, HTTPBearer
 
-from rigconsole.api.auth import Role, TokenAuth
+from rigconsole.api.auth import Principal, Role, TokenAuth
+from rigconsole.api.gate import principal_of
+from rigconsole.api.sessions import COOKIE, SessionStore
 from rigconsole.rig import RigService
 
-_bearer = HTTPBearer(auto_error=False, description="operator or supervisor token")
+bearer_scheme = HTTPBearer(auto_error=False, description="operator or supervisor token")
+cookie_scheme = APIKeyCookie(
+    name=COOKIE, auto_error=False, description="session from POST /api/session (pages)"
+)
 
 
 def get_rig(request: Request) -> RigService:
@@ -23,24 +32,28 @@ def get_auth(request: Request) -> TokenAuth:
     return auth
 
 
-def caller_role(
-    auth: Annotated[TokenAuth, Depends(get_auth)],
-    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
-    token: Annotated[str | None, Query(description="token, for links and WebSockets")] = None,
-) -> Role:
-    supplied = credentials.credentials if credentials is not None else token
-    if not supplied:
+def get_sessions(request: Request) -> SessionStore:
+    sessions: SessionStore = request.app.state.sessions
+    return sessions
+
+
+def caller(
+    request: Request,
+    _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)],
+    _session: Annotated[str | None, Depends(cookie_scheme)],
+) -> Principal:
+    principal = principal_of(request.scope)
+    if principal is None:  # the gate lets only public routes through without one
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED,
-            "a token is required: Authorization: Bearer <token> or ?token=",
+            "credentials are required: Authorization: Bearer <token> or a session",
             headers={"WWW-Authenticate": "Bearer"},
         )
-    role = auth.role_for(supplied)
-    if role is None:
-        raise HTTPException(
-            status.HTTP_401_UNAUTHORIZED, "unknown token", headers={"WWW-Authenticate": "Bearer"}
-        )
-    return role
+    return principal
+
+
+def caller_role(principal: Annotated[Principal, Depends(caller)]) -> Role:
+    return principal.role
 
 
 def any_operator(role: Annotated[Role, Depends(caller_role)]) -> Role:
@@ -67,6 +80,8 @@ def operator_role(
 
 
 RigDep = Annotated[RigService, Depends(get_rig)]
+CallerDep = Annotated[Principal, Depends(caller)]
+SessionsDep = Annotated[SessionStore, Depends(get_sessions)]
 ReaderDep = Annotated[Role, Depends(caller_role)]
 OperatorDep = Annotated[Role, Depends(operator_role)]
 AnyOperatorDep = Annotated[Role, Depends(any_operator)]

@@ -17,8 +17,9 @@ from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from rigconsole.api.auth import Role, TokenAuth, token_from
+from rigconsole.api.auth import Role
 from rigconsole.api.deps import ReaderDep, RigDep
+from rigconsole.api.gate import principal_of
 from rigconsole.api.state import build_state
 from rigconsole.api.teleop import TeleopSession
 from rigconsole.api.teleop_schema import PROTOCOL_VERSION, error, json_schema, out
@@ -56,12 +57,12 @@ def teleop_schema(_role: ReaderDep) -> dict[str, Any]:
 
 @router.websocket("/ws/teleop")
 async def ws_teleop(ws: WebSocket) -> None:
-    auth: TokenAuth = ws.app.state.auth
-    token = token_from(ws.headers.get("authorization"), ws.query_params.get("token"))
-    role = auth.role_for(token)
-    if role is None:
-        await ws.close(code=4401, reason="a valid token is required")
+    # who: the session cookie, a single-use ?ticket= or a Bearer header (api/gate.py)
+    principal = principal_of(ws.scope)
+    if principal is None:
+        await ws.close(code=4401, reason="valid credentials are required")
         return
+    role = principal.role
     await ws.accept()
     rig: RigService = ws.app.state.rig
     # the name others see as the lease holder: plain characters only

@@ -49,10 +49,11 @@ class _Stamps:
 
 
 class _Client:
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, token: str) -> None:
         from websockets.sync.client import connect
 
-        self.ws = connect(url, max_size=2**22)
+        auth = {"Authorization": f"Bearer {token}"}
+        self.ws = connect(url, max_size=2**22, additional_headers=auth)
         self.welcome = json.loads(self.ws.recv())
         self.seq = 0
         self.sent_s: dict[int, float] = {}
@@ -183,7 +184,7 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
         _prepare(rig)
         stamps = _Stamps()
         rig.loop.hooks.append(stamps)
-        client = _Client(f"ws://{host}/ws/teleop?token={settings.operator_token}&label=bench")
+        client = _Client(f"ws://{host}/ws/teleop?label=bench", settings.operator_token)
         try:
             row = _latency(client, stamps, rig, 3.0 if quick else 10.0)
             yield row

@@ -77,7 +77,10 @@ class _Console:
         return self.app.state.viz
 
     def proxy_url(self) -> str:
-        return f"ws://127.0.0.1:{self.port}/viz?token={self.token}"
+        return f"ws://127.0.0.1:{self.port}/viz"
+
+    def proxy_headers(self) -> dict[str, str]:
+        return {"Authorization": f"Bearer {self.token}"}
 
     def direct_url(self) -> str:
         return f"ws://127.0.0.1:{self.viz.port}"
@@ -109,10 +112,11 @@ def _set_map(c: _Console, n: int) -> None:
 def _first_scene(c: _Console, n: int, repeats: int) -> dict[str, Any]:
     _set_map(c, n)
     out: dict[str, Any] = {"case": "first_scene", "points": n}
-    for route, url in (("proxy", c.proxy_url()), ("direct", c.direct_url())):
+    routes = (("proxy", c.proxy_url(), c.proxy_headers()), ("direct", c.direct_url(), None))
+    for route, url, headers in routes:
         times, sizes = [], []
         for _ in range(repeats):
-            s, size, has_cloud = asyncio.run(first_scene_s(url))
+            s, size, has_cloud = asyncio.run(first_scene_s(url, headers=headers))
             if not has_cloud:
                 raise RuntimeError("the replay held no point cloud")
             times.append(s * 1000)
@@ -154,7 +158,7 @@ def _motion_phase(c: _Console, viewers: int, settle_s: float, window_s: float) -
     queue = ctx.Queue()
     proc = None
     if viewers:
-        args = (c.proxy_url(), viewers, settle_s, window_s, queue)
+        args = (c.proxy_url(), c.proxy_headers(), viewers, settle_s, window_s, queue)
         proc = ctx.Process(target=run_viewers, args=args, daemon=True)
         proc.start()
     time.sleep(settle_s + 0.5)  # the child starts (spawn) and replays; then measure

@@ -39,8 +39,11 @@ class Viewer:
     types: dict[str, int] = field(default_factory=dict)
 
 
-async def first_scene_s(url: str, *, timeout_s: float = 30.0) -> tuple[float, int, bool]:
-    """Connect and read until the replay is done: (seconds, bytes, saw a point cloud)."""
+async def first_scene_s(
+    url: str, *, headers: dict[str, str] | None = None, timeout_s: float = 30.0
+) -> tuple[float, int, bool]:
+    """Connect and read until the replay is done: (seconds, bytes, saw a point cloud).
+    ``headers``: e.g. ``Authorization: Bearer`` for the console's /viz proxy."""
     import websockets
 
     viewer = Viewer()
@@ -50,6 +53,7 @@ async def first_scene_s(url: str, *, timeout_s: float = 30.0) -> tuple[float, in
         max_size=None,
         compression=None,
         open_timeout=timeout_s,
+        additional_headers=headers,
     ) as ws:
         while viewer.replayed_at is None:
             frame = await asyncio.wait_for(ws.recv(), timeout=timeout_s)
@@ -63,7 +67,9 @@ async def first_scene_s(url: str, *, timeout_s: float = 30.0) -> tuple[float, in
     return elapsed, viewer.bytes_total, "PointCloudMessage" in viewer.types
 
 
-async def _drain(url: str, viewer: Viewer, stop: asyncio.Event) -> None:
+async def _drain(
+    url: str, headers: dict[str, str] | None, viewer: Viewer, stop: asyncio.Event
+) -> None:
     import websockets
 
     async with websockets.connect(
@@ -71,6 +77,7 @@ async def _drain(url: str, viewer: Viewer, stop: asyncio.Event) -> None:
         subprotocols=[SUBPROTOCOL],  # type: ignore[list-item]
         max_size=None,
         compression=None,
+        additional_headers=headers,
     ) as ws:
         while not stop.is_set():
             try:
@@ -87,10 +94,12 @@ async def _drain(url: str, viewer: Viewer, stop: asyncio.Event) -> None:
                 viewer.bytes_after_replay += len(frame)
 
 
-async def _viewers(url: str, n: int, settle_s: float, window_s: float) -> list[dict[str, Any]]:
+async def _viewers(
+    url: str, headers: dict[str, str] | None, n: int, settle_s: float, window_s: float
+) -> list[dict[str, Any]]:
     viewers = [Viewer() for _ in range(n)]
     stop = asyncio.Event()
-    tasks = [asyncio.create_task(_drain(url, v, stop)) for v in viewers]
+    tasks = [asyncio.create_task(_drain(url, headers, v, stop)) for v in viewers]
     await asyncio.sleep(settle_s)
     for v in viewers:
         v.bytes_after_replay = 0
@@ -106,6 +115,8 @@ async def _viewers(url: str, n: int, settle_s: float, window_s: float) -> list[d
     ]
 
 
-def run_viewers(url: str, n: int, settle_s: float, window_s: float, out: Any) -> None:
+def run_viewers(
+    url: str, headers: dict[str, str] | None, n: int, settle_s: float, window_s: float, out: Any
+) -> None:
     """Process entry point: n viewers; after ``settle_s`` count bytes for ``window_s``."""
-    out.put(asyncio.run(_viewers(url, n, settle_s, window_s)))
+    out.put(asyncio.run(_viewers(url, headers, n, settle_s, window_s)))

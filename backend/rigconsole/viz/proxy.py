@@ -1,14 +1,14 @@
-"""The 3D view on the console's own port, behind its tokens, read-only.
+"""The 3D view on the console's own port, behind its sessions, read-only.
 
 viser has no authentication, so it is bound to 127.0.0.1 and reached only through here:
 
-- ``GET /viz/?token=...`` (operator or supervisor; 401 otherwise) serves viser's bundled
-  client, one self-contained ``index.html`` from the installed package (fully offline), and
-  sets a session cookie scoped to ``/viz`` (HttpOnly, SameSite=Strict).
+- ``GET /viz/`` (operator or supervisor: the session cookie or a Bearer token, checked by
+  api/gate.py before anything else; 401 otherwise) serves viser's bundled client, one
+  self-contained ``index.html`` from the installed package (fully offline).
 - The client derives its WebSocket URL from the page URL without query and trailing slash:
-  ``ws://host/viz``. That route checks the cookie (or ``?token=`` for protocol clients and the
-  same-origin ``Origin``), then forwards bytes both ways to viser with the ``viser-v<version>``
-  subprotocol the client offered (WEBSTACK.md R8).
+  ``ws://host/viz``. api/gate.py checks the ``Origin`` and the session cookie (or a
+  ``?ticket=`` or Bearer header for programs); this route forwards bytes both ways to viser
+  with the ``viser-v<version>`` subprotocol the client offered (WEBSTACK.md R8).
 - **Read-only filter**: upstream it forwards only camera messages and value changes of the
   view's own display controls (cloud colouring, skeleton, true geometry); everything else a
   viewer could send (GUI clicks, scene clicks, transform drags, uploads) is dropped and
@@ -19,70 +19,20 @@ from __future__ import annotations
 
 import contextlib
 import gzip
-import secrets
-import threading
-import time
 from functools import cache
 from pathlib import Path
 from typing import Any
-from urllib.parse import urlsplit
 
 import msgspec
 from fastapi import APIRouter, HTTPException, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import RedirectResponse, Response
 
-from rigconsole.api.auth import Role, TokenAuth, token_from
+from rigconsole.api.gate import principal_of
 
 router = APIRouter(include_in_schema=False)
 
-COOKIE = "rigconsole_viz"
-SESSION_TTL_S = 12 * 3600.0
-MAX_SESSIONS = 1000
 CAMERA_MESSAGE = "ViewerCameraMessage"
 GUI_UPDATE = "GuiUpdateMessage"
-
-
-class Sessions:
-    """Opaque /viz session ids -> role, so the token never sits in a cookie."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._by_id: dict[str, tuple[Role, float]] = {}
-
-    def new(self, role: Role) -> str:
-        sid = secrets.token_urlsafe(24)
-        now = time.monotonic()
-        with self._lock:
-            if len(self._by_id) >= MAX_SESSIONS:
-                oldest = min(self._by_id, key=lambda k: self._by_id[k][1])
-                del self._by_id[oldest]
-            self._by_id[sid] = (role, now + SESSION_TTL_S)
-        return sid
-
-    def role(self, sid: str | None) -> Role | None:
-        if not sid:
-            return None
-        with self._lock:
-            entry = self._by_id.get(sid)
-        if entry is None or entry[1] < time.monotonic():
-            return None
-        return entry[0]
-
-
-def _sessions(app: Any) -> Sessions:
-    sessions = getattr(app.state, "viz_sessions", None)
-    if sessions is None:
-        sessions = app.state.viz_sessions = Sessions()
-    assert isinstance(sessions, Sessions)
-    return sessions
-
-
-def _role(
-    app: Any, authorization: str | None, token: str | None, cookie: str | None
-) -> Role | None:
-    auth: TokenAuth = app.state.auth
-    role = auth.role_for(token_from(authorization, token))
-    return role if role is not None else _sessions(app).role(cookie)
 
 
 @cache
@@ -107,17 +57,11 @@ def viz_redirect(request: Request) -> RedirectResponse:
 
 
 @router.get("/viz/")
-def viz_page(request: Request, token: str | None = None) -> Response:
-    """viser's client page, for an operator or supervisor token (401 otherwise)."""
-    app = request.app
-    role = _role(app, request.headers.get("authorization"), token, request.cookies.get(COOKIE))
-    if role is None:
-        raise HTTPException(
-            401,
-            "a token is required: /viz/?token=<operator or supervisor token>",
-            headers={"WWW-Authenticate": "Bearer"},
-        )
-    _viz(app)
+def viz_page(request: Request) -> Response:
+    """viser's client page, for an operator or supervisor (401 otherwise, from api/gate.py)."""
+    if principal_of(request.scope) is None:
+        raise HTTPException(401, "credentials are required", headers={"WWW-Authenticate": "Bearer"})
+    _viz(request.app)
     page, page_gz = _client_html()
     use_gz = "gzip" in request.headers.get("accept-encoding", "")
     headers = {
@@ -127,23 +71,7 @@ def viz_page(request: Request, token: str | None = None) -> Response:
     }
     if use_gz:
         headers["Content-Encoding"] = "gzip"
-    resp = Response(page_gz if use_gz else page, media_type="text/html", headers=headers)
-    resp.set_cookie(
-        COOKIE,
-        _sessions(app).new(role),
-        max_age=int(SESSION_TTL_S),
-        path="/viz",
-        httponly=True,
-        samesite="strict",
-    )
-    return resp
-
-
-def _same_origin(ws: WebSocket) -> bool:
-    origin = ws.headers.get("origin")
-    if origin is None:  # not a browser: it must have sent a token, not relied on a cookie
-        return True
-    return urlsplit(origin).netloc == ws.headers.get("host", "")
+    return Response(page_gz if use_gz else page, media_type="text/html", headers=headers)
 
 
 _decoder = msgspec.msgpack.Decoder()
@@ -176,12 +104,9 @@ def _message_type(data: bytes) -> str:
 
 @router.websocket("/viz")
 async def viz_socket(ws: WebSocket) -> None:
-    app = ws.app
-    token = ws.query_params.get("token")
-    role = _role(app, ws.headers.get("authorization"), token, ws.cookies.get(COOKIE))
-    viz = getattr(app.state, "viz", None)
-    if role is None or (token is None and not _same_origin(ws)):
-        await ws.close(code=4401, reason="a valid token is required")
+    viz = getattr(ws.app.state, "viz", None)
+    if principal_of(ws.scope) is None:  # api/gate.py refuses these first (Origin, credentials)
+        await ws.close(code=4401, reason="valid credentials are required")
         return
     if viz is None or not getattr(viz, "enabled", False):
         await ws.close(code=4503, reason="the 3D view is off")
