@@ -7,10 +7,10 @@ import { drawHud } from "./hud.js";
 import { ClearancePlot } from "./plot.js";
 import { HeadTracker } from "./headtrack.js";
 import { renderRemap } from "./remap.js";
+import { ensureSession, logout, showLoginBox, stillLoggedIn } from "./session.js";
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
-const token = params.get("token") || sessionStorage.getItem("rigconsole.token") || "";
 const deg = (r) => ((r * 180) / Math.PI).toFixed(1);
 const clamp = (v, lo, hi) => Math.max(lo, Math.min(hi, v));
 const HOLD_ACTIONS = new Set(["override"]);
@@ -32,7 +32,7 @@ function log(text, isError = false) {
 }
 
 async function api(method, path, body) {
-  const headers = { Authorization: `Bearer ${token}` };
+  const headers = {}; // the session cookie goes with every same-origin request
   if (teleop?.welcome) headers["X-Client-Id"] = teleop.welcome.client_id;
   if (body !== undefined) headers["Content-Type"] = "application/json";
   const r = await fetch(path, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
@@ -234,9 +234,9 @@ function onState(msg) {
 
 // ---- start-up ----------------------------------------------------------------------------
 async function setupViz() {
-  const url = `/viz/?token=${encodeURIComponent(token)}`;
+  const url = "/viz/"; // the session cookie opens it, and its WebSocket
   try {
-    const r = await fetch(url, { headers: { Authorization: `Bearer ${token}` } });
+    const r = await fetch(url);
     if (!r.ok) { $("viz-placeholder").textContent = `3D view: not available (${r.status})`; return; }
     $("viz").src = url; $("viz").hidden = false; $("viz-placeholder").hidden = true;
   } catch (e) { $("viz-placeholder").textContent = "3D view: not available"; }
@@ -245,7 +245,7 @@ async function setupViz() {
 async function setupVideo() {
   try {
     const mod = await import("./video.js");
-    await mod.startVideo({ container: $("video-area"), token, onStats: (st) => { ui.video = st; } });
+    await mod.startVideo({ container: $("video-area"), onStats: (st) => { ui.video = st; } });
   } catch (e) {
     const note = document.createElement("div");
     note.className = "placeholder";
@@ -256,19 +256,26 @@ async function setupVideo() {
 }
 
 function showLogin(why) {
-  $("login").hidden = false;
   if (why) log(why, true);
-  $("login-go").onclick = () => {
-    const t = $("login-token").value.trim();
-    if (t) { sessionStorage.setItem("rigconsole.token", t); location.search = `?token=${encodeURIComponent(t)}`; }
-  };
+  $("logout").hidden = true;
+  showLoginBox({ box: $("login"), field: $("login-token"), button: $("login-go"), onError: (e) => log(e, true) });
+}
+
+function loggedOut(why) {
+  stopEverything(why);
+  teleop?.close();
+  $("conn").textContent = "logged out"; $("conn").className = "pill bad";
+  showLogin(why);
 }
 
 async function main() {
-  if (!token) { showLogin(); return; }
-  const r = await fetch("/api/console/config", { headers: { Authorization: `Bearer ${token}` } });
-  if (!r.ok) { showLogin(`token refused (${r.status})`); return; }
-  sessionStorage.setItem("rigconsole.token", token);
+  const { session, params: hash, error } = await ensureSession();
+  if (!session) { showLogin(error); return; }
+  if (hash.get("view") === "3d") { location.replace("/viz/"); return; } // the printed 3D view URL
+  const r = await fetch("/api/console/config");
+  if (!r.ok) { showLogin(`session refused (${r.status})`); return; }
+  $("logout").hidden = false;
+  $("logout").onclick = async () => { await logout(); loggedOut("logged out"); };
   ui.cfg = await r.json();
   ui.role = ui.cfg.role;
   document.body.classList.toggle("readonly", ui.role !== "operator");
@@ -283,7 +290,8 @@ async function main() {
                                          onChange: (m) => { pad.mapping = m; } });
   const label = params.get("label") || `${ui.role}-${Math.random().toString(36).slice(2, 6)}`;
   teleop = new Teleop({
-    token, label,
+    label, stillLoggedIn,
+    onLoggedOut: () => loggedOut("the session has ended: log in again"),
     onWelcome: (w) => { log(`connected as ${w.label} (${w.role})${w.you_hold ? ", you have control" : ""}`); },
     onState,
     onAck: (a) => { if (a.detail && a.detail !== "stopping") log(a.detail); },

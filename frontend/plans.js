@@ -1,7 +1,8 @@
 // Autonomous motion: pick a goal, plan (POST /api/plans), preview the path (here in 2D, in
 // the 3D view as a ghost arm), approve (POST /api/plans/{id}/execute), watch the progress.
+import { ensureSession, showLoginBox } from "./session.js";
+
 const $ = (id) => document.getElementById(id);
-const token = new URLSearchParams(location.search).get("token") || sessionStorage.getItem("rigconsole.token") || "";
 const RAD = Math.PI / 180;
 const JOINTS = ["base", "shoulder", "elbow", "pitch", "roll"];
 let plan = null;
@@ -14,7 +15,7 @@ function log(text, isError = false) {
 }
 
 async function api(method, path, body) {
-  const headers = { Authorization: `Bearer ${token}` };
+  const headers = {}; // the session cookie goes with every same-origin request
   if (body !== undefined) headers["Content-Type"] = "application/json";
   const r = await fetch(path, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
   const data = await r.json().catch(() => null);
@@ -118,7 +119,17 @@ $("save").onclick = async () => {
   if (!name) return;
   try { await api("POST", "/api/poses", { name }); log(`saved pose ${name}`); await loadPoses(); } catch (_) { /* logged */ }
 };
-$("viz").src = `/viz/?token=${encodeURIComponent(token)}`;
-preview(null);
-loadPoses().catch(() => {});
-poll();
+async function main() {
+  const { session, error } = await ensureSession(); // '#token=' once, then the cookie
+  if (!session) {
+    if (error) log(error, true);
+    showLoginBox({ box: $("login"), field: $("login-token"), button: $("login-go"), onError: (e) => log(e, true) });
+    return;
+  }
+  $("viz").src = "/viz/";
+  preview(null);
+  loadPoses().catch(() => {});
+  poll();
+}
+
+main().catch((e) => log(`page failed: ${e.message}`, true));

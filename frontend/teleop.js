@@ -4,8 +4,8 @@
 export const PROTOCOL_VERSION = 1;
 
 export class Teleop {
-  constructor({ token, label, onWelcome, onState, onError, onAck, onStatus }) {
-    Object.assign(this, { token, label, onWelcome, onState, onError, onAck, onStatus });
+  constructor({ label, onWelcome, onState, onError, onAck, onStatus, stillLoggedIn, onLoggedOut }) {
+    Object.assign(this, { label, onWelcome, onState, onError, onAck, onStatus, stillLoggedIn, onLoggedOut });
     this.seq = 0;
     this.ws = null;
     this.rttMs = null;
@@ -19,7 +19,8 @@ export class Teleop {
 
   connect() {
     const proto = location.protocol === "https:" ? "wss" : "ws";
-    const q = new URLSearchParams({ token: this.token, label: this.label || "" });
+    // the session cookie authenticates the handshake (same origin); no secret in the URL
+    const q = new URLSearchParams({ label: this.label || "" });
     const ws = new WebSocket(`${proto}://${location.host}/ws/teleop?${q}`);
     this.ws = ws;
     this.onStatus?.("connecting");
@@ -34,9 +35,16 @@ export class Teleop {
       clearInterval(this.pinger);
       this.welcome = null;
       this.onStatus?.("closed", ev);
-      if (this.closedByPage || ev.code === 4401) return;
-      setTimeout(() => this.connect(), this.retryMs);
-      this.retryMs = Math.min(this.retryMs * 2, 5000);
+      if (this.closedByPage) return;
+      const retry = () => {
+        setTimeout(() => this.connect(), this.retryMs);
+        this.retryMs = Math.min(this.retryMs * 2, 5000);
+      };
+      // a refused handshake shows no reason: ask whether the session still holds
+      (this.stillLoggedIn ? this.stillLoggedIn() : Promise.resolve(true)).then((ok) => {
+        if (this.closedByPage) return;
+        if (ok) retry(); else { this.closedByPage = true; this.onLoggedOut?.(); }
+      });
     };
   }
 

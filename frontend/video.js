@@ -1,6 +1,6 @@
 // Stereo video from the console over WebRTC (backend: video/service.py).
 //
-// startVideo({container, token, onStats}) negotiates two receive-only video tracks (left eye,
+// startVideo({container, onStats}) negotiates two receive-only video tracks (left eye,
 // right eye) with POST /api/webrtc/offer, shows them in a canvas inside `container` in one of
 // the views below, reads the capture stamp in each frame's top-left corner (video/barcode.py:
 // 2 rows x 32 blocks of 16 px, white = 1) for glass-to-glass latency, and calls
@@ -18,9 +18,8 @@ const STAMP_BITS = 32;
 const TIME_MOD = 2 ** 40; // capture time in 100 us units mod 2^40
 const STATS_WINDOW = 10; // seconds kept for fps_min
 
-function bearer(token) {
-  return { "Content-Type": "application/json", Authorization: `Bearer ${token}` };
-}
+// the session cookie goes with every same-origin request
+const JSON_HEADERS = { "Content-Type": "application/json" };
 
 function makeStampReader() {
   const c = document.createElement("canvas");
@@ -163,8 +162,8 @@ function toolbar(container, handle, xrAvailable) {
   return { view, preset };
 }
 
-export async function startVideo({ container, token, onStats, view = "sbs", preset = null } = {}) {
-  const info = await fetch("/api/video", { headers: bearer(token) }).then((r) => (r.ok ? r.json() : null));
+export async function startVideo({ container, onStats, view = "sbs", preset = null } = {}) {
+  const info = await fetch("/api/video").then((r) => (r.ok ? r.json() : null));
   if (!info) throw new Error("video is not available");
   const pc = new RTCPeerConnection({ iceServers: info.ice_servers || [] });
   const videos = [0, 1].map((eye) => {
@@ -212,7 +211,7 @@ export async function startVideo({ container, token, onStats, view = "sbs", pres
   });
   const body = { sdp: pc.localDescription.sdp, type: "offer" };
   if (preset) body.preset = preset;
-  const r = await fetch("/api/webrtc/offer", { method: "POST", headers: bearer(token), body: JSON.stringify(body) });
+  const r = await fetch("/api/webrtc/offer", { method: "POST", headers: JSON_HEADERS, body: JSON.stringify(body) });
   if (!r.ok) throw new Error(`offer refused: ${r.status} ${await r.text()}`);
   const answer = await r.json();
   peerId = answer.id;
@@ -232,7 +231,7 @@ export async function startVideo({ container, token, onStats, view = "sbs", pres
       handle.view = v;
     },
     async setPreset(p) {
-      const res = await fetch("/api/video/preset", { method: "PUT", headers: bearer(token), body: JSON.stringify({ preset: p }) });
+      const res = await fetch("/api/video/preset", { method: "PUT", headers: JSON_HEADERS, body: JSON.stringify({ preset: p }) });
       if (!res.ok) throw new Error(`preset refused: ${res.status}`);
       handle.preset = p;
     },
@@ -285,7 +284,7 @@ export async function startVideo({ container, token, onStats, view = "sbs", pres
     container.dataset.latencyMs = stats.latency_ms === null ? "" : String(stats.latency_ms);
     onStats?.(stats);
     if (peerId !== null && pc.connectionState === "connected") {
-      fetch("/api/video/stats", { method: "POST", headers: bearer(token), body: JSON.stringify({ id: peerId, ...stats }) }).catch(() => {});
+      fetch("/api/video/stats", { method: "POST", headers: JSON_HEADERS, body: JSON.stringify({ id: peerId, ...stats }) }).catch(() => {});
     }
     if (ui.preset.value !== handle.preset) ui.preset.value = handle.preset;
   }, 1000);

@@ -55,7 +55,8 @@ def api(base: str) -> httpx.Client:
 def open_console(browser: Any, base: str, token: str = OPERATOR, label: str = "alice") -> Any:
     page = browser.new_page()
     page.set_viewport_size({"width": 1400, "height": 900})
-    page.goto(f"{base}/?token={token}&label={label}")
+    page.goto(f"{base}/?label={label}#token={token}")  # the printed URL: token after '#'
+    page.wait_for_function("!location.hash.includes('token')")
     page.wait_for_function("window.__console && window.__console.ui.state !== null")
     return page
 

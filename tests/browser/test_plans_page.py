@@ -36,7 +36,8 @@ def test_the_operator_plans_previews_approves_and_the_arm_follows(
     base, http = server
     with chromium() as ctx:
         page = ctx.new_page()
-        page.goto(f"{base}/static/plans.html?token={OPERATOR}")
+        page.goto(f"{base}/static/plans.html#token={OPERATOR}")
+        page.wait_for_function("!location.hash.includes('token')")
         page.wait_for_selector("#pose option[value=scan]", state="attached")
         page.select_option("#pose", "scan")
         page.click("#plan")

@@ -19,7 +19,7 @@ def test_operator_page_plays_both_eyes_with_fps_and_latency_readouts(tmp_path: P
     quiet = settings(tmp_path).model_copy(update={"viz": False})
     with live_server(quiet) as (url, _app), chromium() as ctx:
         page = ctx.new_page()
-        page.goto(f"{url}/?token={OPERATOR}")
+        page.goto(f"{url}/#token={OPERATOR}")
         page.wait_for_function(
             "() => [...document.querySelectorAll('#video-area video')]"
             ".filter(v => v.videoWidth > 0 && v.currentTime > 0).length === 2",

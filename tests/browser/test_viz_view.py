@@ -56,7 +56,9 @@ def test_headless_chromium_renders_arm_and_cloud_and_follows_the_arm(tmp_path: P
             requests: list[str] = []
             page.on("request", lambda r: requests.append(r.url))
             page.set_viewport_size({"width": 800, "height": 600})
-            page.goto(f"{base}/viz/?token={SUPERVISOR}&{PAGE_PARAMS}")
+            login = ctx.request.post(f"{base}/api/session", data={"token": SUPERVISOR})
+            assert login.ok  # the context's cookie jar now holds the session
+            page.goto(f"{base}/viz/?{PAGE_PARAMS}")
             page.wait_for_selector("canvas", timeout=30_000)
             wait_for(lambda: len(viz.server.get_clients()) >= 1, timeout_s=30)
             page.wait_for_timeout(2500)  # software WebGL renders at a few frames per second

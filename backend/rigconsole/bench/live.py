@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import contextlib
+import logging
 import socket
 import threading
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import uvicorn
@@ -23,22 +25,51 @@ def free_port() -> int:
 
 
 @contextlib.contextmanager
-def live_server(settings: Settings, *, timeout_s: float = 60.0) -> Iterator[tuple[str, Any]]:
+def live_server(
+    settings: Settings, *, timeout_s: float = 60.0, log_file: Path | None = None
+) -> Iterator[tuple[str, Any]]:
     """Run the console with uvicorn on 127.0.0.1 in a thread; yields (base_url, app).
 
-    ``settings.port`` 0 picks a free port."""
+    ``settings.port`` 0 picks a free port. ``log_file``: also write uvicorn's access and
+    server logs and the console's own log, at INFO, to this file (tests read it)."""
     port = settings.port or free_port()
     app = create_app(settings.model_copy(update={"port": port}))
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="live-console", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + timeout_s
-    while not server.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("console server did not start")
-        time.sleep(0.05)
+    level = "info" if log_file is not None else "warning"
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level=level))
+    with _logging_to(log_file):
+        thread = threading.Thread(target=server.run, name="live-console", daemon=True)
+        thread.start()
+        deadline = time.monotonic() + timeout_s
+        while not server.started:
+            if time.monotonic() > deadline or not thread.is_alive():
+                raise RuntimeError("console server did not start")
+            time.sleep(0.05)
+        try:
+            yield f"http://127.0.0.1:{port}", app
+        finally:
+            server.should_exit = True
+            thread.join(timeout=15)
+
+
+LOGGERS = ("uvicorn.access", "uvicorn.error", "rigconsole")
+
+
+@contextlib.contextmanager
+def _logging_to(path: Path | None) -> Iterator[None]:
+    if path is None:
+        yield
+        return
+    handler = logging.FileHandler(path, encoding="utf-8")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+    console = logging.getLogger("rigconsole")
+    old_level = console.level
+    console.setLevel(logging.INFO)
+    for name in LOGGERS:
+        logging.getLogger(name).addHandler(handler)
     try:
-        yield f"http://127.0.0.1:{port}", app
+        yield
     finally:
-        server.should_exit = True
-        thread.join(timeout=15)
+        for name in LOGGERS:
+            logging.getLogger(name).removeHandler(handler)
+        console.setLevel(old_level)
+        handler.close()

@@ -97,9 +97,8 @@ def login(
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED, "unknown token", headers={"WWW-Authenticate": "Bearer"}
         )
-    old = principal_of(request.scope)
-    if old is not None and old.via == "session" and old.session_id is not None:
-        sessions.revoke(old.session_id)  # a new login gets a new secret
+    # always a new secret (no fixation); an older session of this browser stays valid for the
+    # tabs still using it until it expires or is revoked
     session, secret = sessions.create(role, _client(request))
     response.set_cookie(
         COOKIE,
