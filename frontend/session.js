@@ -26,6 +26,7 @@ export async function login(token) {
 // The current session: from '#token=' if the URL has one, else the cookie; null if neither.
 // Returns {session, params (the rest of the hash), error}.
 export async function ensureSession() {
+  sessionStorage.removeItem("rigconsole.token"); // where older pages kept the token
   const { token, params } = takeHashToken();
   if (token) {
     try { return { session: await login(token), params, error: null }; }

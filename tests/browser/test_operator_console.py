@@ -232,3 +232,23 @@ def test_remap_panel_learns_an_axis_and_saves_it_in_the_browser(server: str, bro
         assert page.evaluate("localStorage.getItem('rigconsole.gamepad.mapping.v1')") is None
     finally:
         page.close()
+
+
+def test_login_field_then_logout_button_end_to_end(server: str, browser: Any) -> None:
+    """No token in the URL: the page asks for one; the typed token becomes a session cookie
+    (never stored by the page); "Log out" ends the session and shows the login field again."""
+    browser.clear_cookies()  # earlier tests' session
+    page = browser.new_page()
+    try:
+        page.goto(f"{server}/?label=lou")
+        page.wait_for_selector("#login:not([hidden])")
+        page.fill("#login-token", OPERATOR)
+        page.click("#login-go")
+        page.wait_for_function("window.__console && window.__console.ui.state !== null")
+        assert page.evaluate("document.cookie") == ""  # HttpOnly: the page cannot read it
+        assert OPERATOR not in page.evaluate("JSON.stringify({...sessionStorage, ...localStorage})")
+        page.click("#logout")
+        page.wait_for_selector("#login:not([hidden])")
+        assert page.evaluate("fetch('/api/state').then(r => r.status)") == 401
+    finally:
+        page.close()

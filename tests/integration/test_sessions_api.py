@@ -313,3 +313,11 @@ def test_only_the_login_page_assets_docs_and_health_answer_without_credentials(
     for path in ("/state-view", "/api/sessions", "/api/session", "/viz/", "/no/such/page"):
         assert client.get(path).status_code == 401, path
     assert client.get("/state-view", headers=OP).status_code == 404  # the stale page is gone
+
+
+def test_docs_page_loads_swagger_ui_from_the_console_not_a_cdn(client: TestClient) -> None:
+    page = client.get("/docs").text
+    assert "/static/vendor/swagger-ui/swagger-ui-bundle.js" in page and "https://" not in page
+    for asset in ("swagger-ui-bundle.js", "swagger-ui.css", "LICENSE"):
+        assert client.get(f"/static/vendor/swagger-ui/{asset}").status_code == 200
+    assert client.get("/redoc").status_code == 401  # not served (401: not a public path)
