@@ -48,6 +48,10 @@ def test_no_token_session_secret_or_ticket_in_a_real_servers_logs(tmp_path: Path
         secrets = [c["value"] for c in ctx.cookies() if c["name"] == "rigconsole_session"]
         assert secrets and all(len(s) >= 40 for s in secrets)
         page.close()
+        view = ctx.new_page()  # the printed 3D view URL: log in, then the view full screen
+        view.goto(f"{base}/#token={SUPERVISOR}&view=3d")
+        view.wait_for_url(f"{base}/viz/", timeout=30_000)
+        view.close()
     text = log_file.read_text(encoding="utf-8")
     # the log is really on: page, REST and both kinds of WebSocket lines are in it
     for seen in (
