@@ -116,6 +116,7 @@ def test_login_with_an_unknown_token_is_refused_and_logged(client: TestClient) -
     before = len(events(client, "login_failed"))
     r = client.post("/api/session", json={"token": "not-a-token-at-all"})
     assert r.status_code == 401 and COOKIE not in r.headers.get("set-cookie", "")
+    assert r.json() == {"error": "unauthorized", "detail": "unknown token"}
     assert client.post("/api/session", json={"token": 12345}).status_code == 422
     assert len(events(client, "login_failed")) == before + 1
 
@@ -176,7 +177,8 @@ def test_operator_lists_and_revokes_sessions_and_a_supervisor_cannot(
     assert mine[0]["role"] == "supervisor" and mine[0]["client"].startswith("testclient")
     assert client.delete(f"/api/sessions/{victim['id']}", headers=OP).status_code == 204
     assert other.get("/api/state").status_code == 401
-    assert client.delete(f"/api/sessions/{victim['id']}", headers=OP).status_code == 404
+    again = client.delete(f"/api/sessions/{victim['id']}", headers=OP)
+    assert again.status_code == 404 and again.json()["error"] == "not_found"
     assert any(e["data"].get("session") == victim["id"] for e in events(client, "session_revoked"))
 
 

@@ -7,7 +7,8 @@ import logging
 from datetime import UTC, datetime
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Body, Depends, HTTPException, Request, Response, status
+from fastapi import APIRouter, Body, Depends, Request, Response, status
+from fastapi.responses import JSONResponse
 from fastapi.security import HTTPAuthorizationCredentials
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -85,7 +86,7 @@ def login(
     auth: Annotated[TokenAuth, Depends(get_auth)],
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)],
     body: Annotated[LoginRequest | None, Body()] = None,
-) -> SessionOut:
+) -> SessionOut | JSONResponse:
     """The token in the body (``{"token": ...}``) or as ``Authorization: Bearer``. Sets an
     HttpOnly, SameSite=Strict cookie (Secure over TLS) that expires with the session."""
     token = body.token if body is not None and body.token else None
@@ -94,8 +95,10 @@ def login(
     role = auth.role_for(token)
     if role is None:
         _events_post(request, "login_failed", "login refused", "none", client=_client(request))
-        raise HTTPException(
-            status.HTTP_401_UNAUTHORIZED, "unknown token", headers={"WWW-Authenticate": "Bearer"}
+        return JSONResponse(
+            {"error": "unauthorized", "detail": "unknown token"},
+            status_code=status.HTTP_401_UNAUTHORIZED,
+            headers={"WWW-Authenticate": "Bearer"},
         )
     # always a new secret (no fixation); an older session of this browser stays valid for the
     # tabs still using it until it expires or is revoked
@@ -191,7 +194,8 @@ def revoke(
     """Ends it now; its open WebSockets close (4401) at their next message."""
     ended = sessions.revoke(session_id[:64])
     if ended is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no session {session_id[:64]!r}")
+        detail = f"no session {session_id[:64]!r}"
+        return JSONResponse({"error": "not_found", "detail": detail}, status_code=404)
     log.info("session %s (%s) revoked by an operator", ended.id, ended.role)
     _events_post(
         request, "session_revoked", f"{ended.role} session {ended.id} revoked", role,
