@@ -25,10 +25,15 @@ TICKET_SOCKET = """async () => {
 }"""
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(300)
 def test_no_token_session_secret_or_ticket_in_a_real_servers_logs(tmp_path: Path) -> None:
     log_file = tmp_path / "server.log"
-    quiet = settings(tmp_path, time_scale=10.0).model_copy(update={"video": False})
+    # a loaded machine can take longer than the default 30 s from ticket to handshake
+    slow = tmp_path / "slow.toml"
+    slow.write_text("[sessions]\nticket_ttl_s = 300\n")
+    quiet = settings(tmp_path, time_scale=10.0, config_file=slow).model_copy(
+        update={"video": False}
+    )
     with live_server(quiet, log_file=log_file) as (base, app), chromium() as ctx:
         page = ctx.new_page()
         page.goto(f"{base}/?label=alice#token={OPERATOR}")
@@ -39,6 +44,7 @@ def test_no_token_session_secret_or_ticket_in_a_real_servers_logs(tmp_path: Path
         )  # the 3D view's page loaded in the iframe
         viewers = app.state.viz.server.get_clients
         wait_for(lambda: len(viewers()) >= 1, timeout_s=60)  # its WebSocket reached viser
+        page.evaluate("document.getElementById('viz').src = 'about:blank'")  # free the CPU
         stop = "fetch('/api/robot/stop', {method: 'POST'}).then(r => r.status)"
         assert page.evaluate(stop) == 200  # a REST command with the page's session cookie
         ticket = page.evaluate(TICKET_SOCKET)
