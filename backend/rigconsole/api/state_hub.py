@@ -28,6 +28,7 @@ class StateHub:
         self.period_s = 1.0 / rate_hz
         self._frame: tuple[int, str] = (0, "null")
         self._changed = asyncio.Condition()
+        self._loop: asyncio.AbstractEventLoop | None = None
         self._listeners = 0
         self._task: asyncio.Task[None] | None = None
         self.counts: dict[str, int] = {}
@@ -47,6 +48,7 @@ class StateHub:
     # ---- frames --------------------------------------------------------------------------
     async def next_frame(self, after: int) -> tuple[int, str]:
         """The first frame newer than ``after`` (its number and its JSON text)."""
+        self._bind(asyncio.get_running_loop())
         self._listeners += 1
         try:
             if self._ensure_running():  # the last frame is from before a pause: a fresh one
@@ -56,6 +58,13 @@ class StateHub:
                 return self._frame
         finally:
             self._listeners -= 1
+
+    def _bind(self, loop: asyncio.AbstractEventLoop) -> None:
+        """One producer per event loop (uvicorn has one; a test client may start several)."""
+        if loop is not self._loop:
+            self._loop = loop
+            self._changed = asyncio.Condition()
+            self._task = None
 
     @property
     def running(self) -> bool:
