@@ -19,6 +19,7 @@ from rigconsole import __version__
 from rigconsole.api import ws_teleop
 from rigconsole.api.auth import TokenAuth, token_from
 from rigconsole.api.errors import install_error_handlers
+from rigconsole.api.openapi import document_errors
 from rigconsole.api.routes import events as events_routes
 from rigconsole.api.routes import guard, ptu, robot, state
 from rigconsole.api.routes import plans as plans_routes
@@ -107,6 +108,7 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
     app.include_router(viz_proxy.router)
 
     app.include_router(ws_teleop.router)  # /ws/teleop, /api/console/config (operator page)
+    document_errors(app)  # every route's error codes with the one error body, in OpenAPI
 
     @app.get("/", response_class=FileResponse, include_in_schema=False)
     def index() -> FileResponse:

@@ -10,13 +10,19 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Fraction = Annotated[float, Field(ge=-1.0, le=1.0, allow_inf_nan=False)]
+# SQLite integers are signed 64-bit: every stored id is 1..2^63-1, so a larger one is a 422
+SQLITE_MAX_INT = 2**63 - 1
+RowId = Annotated[int, Field(ge=1, le=SQLITE_MAX_INT)]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+class StrictBody(BaseModel):
+    """Request bodies: no unknown fields, no coercion (``"1"`` is not a number, ``1`` and
+    ``"yes"`` are not booleans, ``true`` is not a number)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
-class JogRequest(_Strict):
+class JogRequest(StrictBody):
     mode: Literal["joint", "xyz"] = Field(
         description="joint: base, shoulder, elbow, pitch, roll; xyz: x, y, z (base frame), "
         "then tool pitch and roll"
@@ -29,8 +35,10 @@ class JogRequest(_Strict):
     )
 
 
-class GotoRequest(_Strict):
-    pose: str | None = Field(None, description="a named pose from config, e.g. 'scan' or 'home'")
+class GotoRequest(StrictBody):
+    pose: str | None = Field(
+        None, max_length=64, description="a named pose from config, e.g. 'scan' or 'home'"
+    )
     q_rad: list[Finite] | None = Field(
         None, min_length=5, max_length=5, description="joint goal, radians"
     )
@@ -43,23 +51,23 @@ class GotoRequest(_Strict):
         return v
 
 
-class GripperRequest(_Strict):
+class GripperRequest(StrictBody):
     opening_m: Annotated[float, Field(ge=0.0, le=0.1, allow_inf_nan=False)] | None = Field(
         None, description="gripper opening, metres (0 = closed)"
     )
     action: Literal["open", "close"] | None = None
 
 
-class SpeedRequest(_Strict):
-    level: int = Field(ge=0, description="index into the configured speed levels")
+class SpeedRequest(StrictBody):
+    level: int = Field(ge=0, le=1000, description="index into the configured speed levels")
 
 
-class PtuRequest(_Strict):
+class PtuRequest(StrictBody):
     pan_rad: Finite = Field(description="pan angle, radians; 0 looks along the forearm, + left")
     tilt_rad: Finite = Field(description="tilt angle, radians; + up")
 
 
-class OverrideRequest(_Strict):
+class OverrideRequest(StrictBody):
     active: bool = Field(description="true engages the collision override, false releases it")
 
 
@@ -108,8 +116,27 @@ class EventsPage(BaseModel):
 
 
 class ErrorBody(BaseModel):
-    error: str
-    detail: str
+    """Every error answer (401, 403, 404, 405, 409, 413, 422, 429, 503): a stable code for
+    programs, a sentence for people, and for some codes more (``field``, ``details``,
+    ``device``, ``retry_after_s``)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    error: str = Field(description="a stable code, e.g. unauthorized, conflict, out_of_reach")
+    detail: str = Field(description="what went wrong, for people")
+    field: str | None = Field(None, description="the refused field, when one is to blame")
+
+
+class ValidationIssue(BaseModel):
+    loc: list[str] = Field(description="where: body|query|path|header, then the field's path")
+    msg: str
+    type: str
+
+
+class ValidationErrorBody(ErrorBody):
+    """422: a value was refused; ``field`` names the first, ``errors`` lists them all."""
+
+    errors: list[ValidationIssue] = []
 
 
 def finite_list(values: list[float]) -> bool:

@@ -35,7 +35,8 @@ Finite = Annotated[float, Field(allow_inf_nan=False)]
 
 
 class _In(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: a boolean is a boolean and a number a number (no "1", no true for 1.0)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
     v: Literal[1] = Field(description="protocol version")
     seq: int = Field(ge=0, le=2**53, description="increases with every message")

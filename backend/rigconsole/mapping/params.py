@@ -15,7 +15,8 @@ PtuSpeed = Annotated[float, Field(ge=0.03, le=2.5, allow_inf_nan=False)]
 
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    # strict: per-request overrides are not coerced ("0.3" is not a speed, 1 is not true)
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
 
 
 class MainScanParams(_Frozen):

@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 
 from rigconsole.api.deps import ReaderDep, RigDep
-from rigconsole.api.schemas import EventOut, EventsPage
+from rigconsole.api.schemas import SQLITE_MAX_INT, EventOut, EventsPage
 
 router = APIRouter(tags=["events"])
 
@@ -16,7 +16,9 @@ router = APIRouter(tags=["events"])
 def events(
     rig: RigDep,
     _role: ReaderDep,
-    after_id: Annotated[int, Query(ge=0, description="return events after this id")] = 0,
+    after_id: Annotated[
+        int, Query(ge=0, le=SQLITE_MAX_INT, description="return events after this id")
+    ] = 0,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     kind: Annotated[str | None, Query(max_length=64)] = None,
 ) -> EventsPage:

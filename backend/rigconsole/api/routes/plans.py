@@ -11,23 +11,26 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any
 
-from fastapi import APIRouter, FastAPI, HTTPException, Request, status
+from fastapi import APIRouter, FastAPI, HTTPException, Path, Request, status
+from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
 
 from rigconsole.api.deps import OperatorDep, ReaderDep, RigDep
+from rigconsole.api.errors import error_response
+from rigconsole.api.openapi import errors
+from rigconsole.api.schemas import SQLITE_MAX_INT, StrictBody
 from rigconsole.planning.errors import PlanConflict, PlanRefused
 from rigconsole.planning.goals import Goal
 
 router = APIRouter(tags=["plans"])
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+PlanId = Annotated[int, Path(ge=1, le=SQLITE_MAX_INT, description="the plan's id")]
 PoseName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
 
 
-class PlanRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-    pose: str | None = Field(None, description="a named pose: from config or saved")
+class PlanRequest(StrictBody):
+    pose: str | None = Field(None, max_length=64, description="a named pose: from config or saved")
     q_rad: list[Finite] | None = Field(
         None, min_length=5, max_length=5, description="joint goal, radians"
     )
@@ -60,13 +63,11 @@ class PlanRequest(BaseModel):
         )
 
 
-class SavePoseRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
+class SavePoseRequest(StrictBody):
     name: PoseName = Field(description="name for the current configuration")
 
 
-@router.post("/plans", status_code=status.HTTP_201_CREATED)
+@router.post("/plans", status_code=status.HTTP_201_CREATED, responses=errors(409, 503))
 def create_plan(body: PlanRequest, rig: RigDep, role: OperatorDep) -> dict[str, Any]:
     """Plan a collision-free motion from the current configuration to the goal.
 
@@ -83,16 +84,20 @@ def list_plans(rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
     return {"plans": rig.plans.recent()}
 
 
-@router.get("/plans/{plan_id}")
-def get_plan(plan_id: int, rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
+@router.get("/plans/{plan_id}", responses=errors(404))
+def get_plan(plan_id: PlanId, rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
     plan = rig.plans.get(plan_id)
     if plan is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no plan {plan_id}")
     return plan
 
 
-@router.post("/plans/{plan_id}/execute", status_code=status.HTTP_202_ACCEPTED)
-def execute_plan(plan_id: int, rig: RigDep, role: OperatorDep) -> dict[str, Any]:
+@router.post(
+    "/plans/{plan_id}/execute",
+    status_code=status.HTTP_202_ACCEPTED,
+    responses=errors(404, 409, 503),
+)
+def execute_plan(plan_id: PlanId, rig: RigDep, role: OperatorDep) -> dict[str, Any]:
     """Run the plan through the servo loop under the guard; progress in the state's "plan".
 
     409 if the plan is stale (older map, or the arm has left its start) or already used.
@@ -110,14 +115,16 @@ def list_poses(rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
     return {"poses": rig.plans.poses()}
 
 
-@router.post("/poses", status_code=status.HTTP_201_CREATED)
+@router.post("/poses", status_code=status.HTTP_201_CREATED, responses=errors(409))
 def save_pose(body: SavePoseRequest, rig: RigDep, role: OperatorDep) -> dict[str, Any]:
     """Save the arm's current configuration under a name (persisted)."""
     return {"name": body.name, "q_rad": rig.plans.save_pose(body.name, role.value)}
 
 
-@router.delete("/poses/{name}")
-def delete_pose(name: str, rig: RigDep, _role: OperatorDep) -> dict[str, Any]:
+@router.delete("/poses/{name}", responses=errors(404, 409))
+def delete_pose(
+    name: Annotated[str, Path(max_length=64)], rig: RigDep, _role: OperatorDep
+) -> dict[str, Any]:
     if not rig.plans.delete_pose(name):
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no saved pose {name!r}")
     return {"deleted": name}
@@ -128,10 +135,10 @@ def install_plan_errors(app: FastAPI) -> None:
 
     @app.exception_handler(PlanRefused)
     async def _refused(_: Request, exc: PlanRefused) -> JSONResponse:
-        body = {"error": exc.reason, "detail": str(exc), "field": exc.field, "details": exc.details}
-        return JSONResponse(body, status_code=422)
+        return error_response(
+            422, exc.reason, str(exc), field=exc.field, details=jsonable_encoder(exc.details)
+        )
 
     @app.exception_handler(PlanConflict)
     async def _conflict(_: Request, exc: PlanConflict) -> JSONResponse:
-        body = {"error": exc.reason, "detail": str(exc), "details": exc.details}
-        return JSONResponse(body, status_code=409)
+        return error_response(409, exc.reason, str(exc), details=jsonable_encoder(exc.details))

@@ -8,6 +8,7 @@ from fastapi import APIRouter
 from fastapi.concurrency import run_in_threadpool
 
 from rigconsole.api.deps import OperatorDep, ReaderDep, RigDep
+from rigconsole.api.openapi import errors
 from rigconsole.api.schemas import PtuRequest, PtuState
 from rigconsole.rig import RigService
 
@@ -36,7 +37,7 @@ def get_ptu(rig: RigDep, _role: ReaderDep) -> PtuState:
     return _state(rig)
 
 
-@router.put("", response_model=PtuState)
+@router.put("", response_model=PtuState, responses=errors(503))
 async def put_ptu(body: PtuRequest, rig: RigDep, _role: OperatorDep) -> PtuState:
     """Point the PTU (radians). Returns the state with the angles actually sent."""
     pan, tilt = await run_in_threadpool(rig.ptu_move, body.pan_rad, body.tilt_rad)
@@ -44,7 +45,7 @@ async def put_ptu(body: PtuRequest, rig: RigDep, _role: OperatorDep) -> PtuState
     return out.model_copy(update={"pan_rad": pan, "tilt_rad": tilt})
 
 
-@router.post("/reset-heading", response_model=PtuState)
+@router.post("/reset-heading", response_model=PtuState, responses=errors(503))
 async def reset_heading(rig: RigDep, _role: OperatorDep) -> PtuState:
     """Zero the pan so the cameras look along the arm (tilt unchanged)."""
     _, tilt = rig.ptu_reading.value

@@ -6,6 +6,7 @@ import numpy as np
 from fastapi import APIRouter, status
 
 from rigconsole.api.deps import AnyOperatorDep, OperatorDep, RigDep
+from rigconsole.api.openapi import errors
 from rigconsole.api.schemas import (
     Accepted,
     GotoAccepted,
@@ -21,21 +22,28 @@ from rigconsole.errors import BadRequest
 router = APIRouter(prefix="/robot", tags=["robot"])
 
 
-@router.post("/initialize", status_code=status.HTTP_202_ACCEPTED, response_model=Accepted)
+@router.post(
+    "/initialize",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=Accepted,
+    responses=errors(503),
+)
 def initialize(rig: RigDep, role: OperatorDep) -> Accepted:
     """Start the arm controller. Runs in the background; watch robot.busy in the state."""
     rig.initialize(role.value)
     return Accepted(detail="initializing")
 
 
-@router.post("/home", status_code=status.HTTP_202_ACCEPTED, response_model=Accepted)
+@router.post(
+    "/home", status_code=status.HTTP_202_ACCEPTED, response_model=Accepted, responses=errors(503)
+)
 def home(rig: RigDep, role: OperatorDep) -> Accepted:
     """Home the arm (needed before motion). 409 if not initialized or busy."""
     rig.home(role.value)
     return Accepted(detail="homing")
 
 
-@router.post("/jog", response_model=JogAccepted)
+@router.post("/jog", response_model=JogAccepted, responses=errors(503))
 def jog(body: JogRequest, rig: RigDep, _role: OperatorDep) -> JogAccepted:
     """Hold a velocity for duration_s (≤ 1 s) through the servo loop and its limits."""
     v = body.velocity
@@ -43,7 +51,7 @@ def jog(body: JogRequest, rig: RigDep, _role: OperatorDep) -> JogAccepted:
     return JogAccepted(mode=body.mode, velocity=v, duration_s=body.duration_s, expires_at_s=expires)
 
 
-@router.post("/stop", response_model=Accepted)
+@router.post("/stop", response_model=Accepted, responses=errors(409, 503))
 def stop(rig: RigDep, role: AnyOperatorDep) -> Accepted:
     """Decelerate to a stop at the configured deceleration and hold. Any operator may stop,
     whoever holds the control lease."""
@@ -51,7 +59,7 @@ def stop(rig: RigDep, role: AnyOperatorDep) -> Accepted:
     return Accepted(detail="stopping")
 
 
-@router.post("/gripper", response_model=Accepted)
+@router.post("/gripper", response_model=Accepted, responses=errors(503))
 def gripper(body: GripperRequest, rig: RigDep, _role: OperatorDep) -> Accepted:
     """Set the gripper opening (metres) or open/close it fully."""
     if (body.opening_m is None) == (body.action is None):
@@ -69,7 +77,12 @@ def gripper(body: GripperRequest, rig: RigDep, _role: OperatorDep) -> Accepted:
     return Accepted(detail=f"gripper to {sent * 1000:.1f} mm")
 
 
-@router.post("/goto", status_code=status.HTTP_202_ACCEPTED, response_model=GotoAccepted)
+@router.post(
+    "/goto",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=GotoAccepted,
+    responses=errors(503),
+)
 def goto(body: GotoRequest, rig: RigDep, role: OperatorDep) -> GotoAccepted:
     """Move to a named pose or a joint goal: plan a collision-free path, then execute it
     under the guard (as POST /api/plans + /execute). 422 if the goal is out of limits, in

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, HTTPException, Query, Request, status
+from fastapi import APIRouter, HTTPException, Path, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import PlainTextResponse, Response
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
 from rigconsole.api.deps import AnyOperatorDep, OperatorDep, ReaderDep, RigDep
+from rigconsole.api.openapi import errors
+from rigconsole.api.schemas import SQLITE_MAX_INT, RowId, StrictBody
 from rigconsole.errors import BadRequest
 from rigconsole.mapping.formats import FormatError, format_3dmapdata, format_ply, parse_3dmapdata
 from rigconsole.rig import RigService
@@ -17,12 +19,12 @@ from rigconsole.rig import RigService
 router = APIRouter(tags=["scans"])
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 MAX_IMPORT_BYTES = 64 * 1024 * 1024
+ScanId = Annotated[int, Path(ge=1, le=SQLITE_MAX_INT, description="the scan's id")]
 
 
-class ScanRequest(BaseModel):
+class ScanRequest(StrictBody):
     """A scan; every parameter left out comes from config ``[scan.main]`` / ``[scan.local]``."""
 
-    model_config = ConfigDict(extra="forbid")
     kind: Literal["main", "local"] = Field(description="main: wide raster; local: narrow steps")
     pan_min_rad: Finite | None = Field(None, description="main: sector start, radians")
     pan_max_rad: Finite | None = Field(None, description="main: sector end, radians")
@@ -44,9 +46,8 @@ class ScanStarted(BaseModel):
     id: int
 
 
-class MapRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    scan_ids: list[int] | None = Field(
+class MapRequest(StrictBody):
+    scan_ids: list[RowId] | None = Field(
         description="the scans whose union is the active map; null = the latest complete scan",
         max_length=1000,
     )
@@ -59,7 +60,12 @@ def _record(rig: RigService, scan_id: int) -> dict[str, Any]:
     return rig.scanner.describe(record)
 
 
-@router.post("/scans", status_code=status.HTTP_202_ACCEPTED, response_model=ScanStarted)
+@router.post(
+    "/scans",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=ScanStarted,
+    responses=errors(503),
+)
 async def start_scan(body: ScanRequest, rig: RigDep, role: OperatorDep) -> ScanStarted:
     """Start a scan (the arm must be homed and still; it is held still until the scan ends)."""
     overrides = body.model_dump(exclude_none=True, exclude={"kind"})
@@ -75,14 +81,14 @@ def list_scans(
     return {"scans": [rig.scanner.describe(r) for r in rig.scanner.store.recent(limit=limit)]}
 
 
-@router.get("/scans/{scan_id}")
-def get_scan(scan_id: int, rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
+@router.get("/scans/{scan_id}", responses=errors(404))
+def get_scan(scan_id: ScanId, rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
     """Status (running, complete, cancelled, failed), progress 0..1, parameters, counts."""
     return _record(rig, scan_id)
 
 
-@router.post("/scans/{scan_id}/cancel")
-def cancel_scan(scan_id: int, rig: RigDep, _role: AnyOperatorDep) -> dict[str, Any]:
+@router.post("/scans/{scan_id}/cancel", responses=errors(404, 409))
+def cancel_scan(scan_id: ScanId, rig: RigDep, _role: AnyOperatorDep) -> dict[str, Any]:
     """Stop a running scan (any operator, like stop); it ends "cancelled", points kept."""
     _record(rig, scan_id)
     if not rig.scanner.cancel(scan_id):
@@ -91,9 +97,9 @@ def cancel_scan(scan_id: int, rig: RigDep, _role: AnyOperatorDep) -> dict[str, A
     return _record(rig, scan_id)
 
 
-@router.get("/scans/{scan_id}/points", response_model=None)
+@router.get("/scans/{scan_id}/points", response_model=None, responses=errors(404))
 def scan_points(
-    scan_id: int,
+    scan_id: ScanId,
     rig: RigDep,
     _role: ReaderDep,
     format: Literal["json", "txt", "ply"] = "json",
@@ -111,8 +117,8 @@ def scan_points(
     return {"id": scan_id, "frame": "base", "unit": "m", "points_m": points.round(5).tolist()}
 
 
-@router.delete("/scans/{scan_id}")
-def delete_scan(scan_id: int, rig: RigDep, _role: OperatorDep) -> dict[str, Any]:
+@router.delete("/scans/{scan_id}", responses=errors(404))
+def delete_scan(scan_id: ScanId, rig: RigDep, _role: OperatorDep) -> dict[str, Any]:
     """Delete a scan (409 while it runs); the active map drops it."""
     _record(rig, scan_id)
     rig.scanner.delete(scan_id)

@@ -9,6 +9,8 @@ from fastapi import APIRouter, Request
 from pydantic import BaseModel, Field
 
 from rigconsole.api.deps import OperatorDep, ReaderDep
+from rigconsole.api.openapi import errors
+from rigconsole.api.schemas import StrictBody
 from rigconsole.config import VideoPreset
 from rigconsole.errors import Conflict
 from rigconsole.video.service import VideoService
@@ -16,7 +18,7 @@ from rigconsole.video.service import VideoService
 router = APIRouter(tags=["video"])
 
 
-class OfferRequest(BaseModel):
+class OfferRequest(StrictBody):
     sdp: Annotated[str, Field(min_length=1, max_length=200_000)]
     type: Literal["offer"]
     # the operator's choice switches the shared stream; a supervisor's is ignored
@@ -30,15 +32,15 @@ class OfferAnswer(BaseModel):
     preset: VideoPreset
 
 
-class PresetRequest(BaseModel):
+class PresetRequest(StrictBody):
     preset: VideoPreset
 
 
-class ClientStats(BaseModel):
+class ClientStats(StrictBody):
     """What the page measured: received frames per second (mean and worst second), glass-to-
     glass latency from the capture stamp, received megabits per second (both eyes)."""
 
-    id: int
+    id: Annotated[int, Field(ge=0, le=2**53)]
     fps: Annotated[float, Field(ge=0, le=1000)]
     fps_min: Annotated[float, Field(ge=0, le=1000)]
     latency_ms: Annotated[float, Field(ge=0, le=1e6)] | None = None
@@ -52,14 +54,14 @@ def _video(request: Request) -> VideoService:
     return video
 
 
-@router.post("/webrtc/offer", response_model=OfferAnswer)
+@router.post("/webrtc/offer", response_model=OfferAnswer, responses=errors(409, 503))
 async def offer(body: OfferRequest, request: Request, role: ReaderDep) -> dict[str, Any]:
     """SDP offer in (two recvonly video m-lines: left eye, right eye), SDP answer out.
     Operator and supervisor tokens both watch; the answer carries the peer id for stats."""
     return await _video(request).answer(body.sdp, role.value, body.preset)
 
 
-@router.get("/video")
+@router.get("/video", responses=errors(409))
 def get_video(request: Request, _role: ReaderDep) -> dict[str, Any]:
     """The stream's live figures (as in ``/api/state``'s ``video``) and the ICE servers a
     page should use (``video.ice_servers``; empty: host candidates only)."""
@@ -76,7 +78,7 @@ def put_preset(body: PresetRequest, request: Request, _role: OperatorDep) -> dic
     return video.stats()
 
 
-@router.post("/video/stats", status_code=204)
+@router.post("/video/stats", status_code=204, responses=errors(409))
 def post_client_stats(body: ClientStats, request: Request, _role: ReaderDep) -> None:
     """The page's own figures, shown in ``/api/state`` under ``video.clients``."""
     _video(request).report_client(body.id, body.model_dump(exclude={"id"}))
