@@ -124,7 +124,8 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
 
     @app.websocket("/ws/state")
     async def ws_state(ws: WebSocket) -> None:
-        """State out at 30 Hz to any valid token (operator or supervisor)."""
+        """State out at 30 Hz to any valid token (operator or supervisor): every message is
+        a ``RigState`` (GET /api/state/schema), the same model as GET /api/state."""
         token = token_from(ws.headers.get("authorization"), ws.query_params.get("token"))
         if app.state.auth.role_for(token) is None:
             await ws.close(code=4401, reason="a valid token is required")
@@ -133,7 +134,8 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
         try:
             while True:
                 # a worker thread: device locks (the sim arm's integration) never stall the loop
-                await ws.send_json(await asyncio.to_thread(build_state, app.state.rig))
+                state = await asyncio.to_thread(build_state, app.state.rig)
+                await ws.send_json(state.model_dump(mode="json"))
                 await asyncio.sleep(1.0 / STATE_STREAM_HZ)
         except (WebSocketDisconnect, RuntimeError):
             return

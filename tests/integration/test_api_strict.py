@@ -188,3 +188,34 @@ def test_openapi_documents_the_real_error_bodies(client: TestClient) -> None:
         assert jog[code]["content"]["application/json"]["schema"]["$ref"].endswith("/ErrorBody")
     assert "404" in spec["paths"]["/api/scans/{scan_id}"]["get"]["responses"]
     assert "401" not in spec["paths"]["/api/health"]["get"]["responses"]
+
+
+# ---- typed responses --------------------------------------------------------------------------
+
+
+def test_the_state_of_a_running_console_validates_against_the_published_model(
+    client: TestClient,
+) -> None:
+    from rigconsole.api.state_schema import RigState
+
+    body = client.get("/api/state", headers=SUP).json()
+    state = RigState.model_validate(body)
+    assert len(state.robot.q_rad) == 5 and state.sim is not None
+    with client.websocket_connect("/ws/state", headers=SUP) as ws:
+        RigState.model_validate(ws.receive_json())
+    published = client.get("/api/state/schema", headers=SUP).json()
+    assert published["title"] == "RigState" and "robot" in published["required"]
+    spec = client.get("/openapi.json").json()
+    ok = spec["paths"]["/api/state"]["get"]["responses"]["200"]["content"]["application/json"]
+    assert ok["schema"]["$ref"].endswith("/RigState")
+
+
+def test_every_api_route_documents_a_response_schema(client: TestClient) -> None:
+    spec = client.get("/openapi.json").json()
+    for path, operations in spec["paths"].items():
+        for method, op in operations.items():
+            if "204" in op["responses"]:
+                continue
+            ok = next(v for k, v in op["responses"].items() if k.startswith("2"))
+            schema = ok.get("content", {}).get("application/json", {}).get("schema")
+            assert schema, f"{method.upper()} {path} has no response schema"

@@ -19,6 +19,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from rigconsole.api.auth import Role, TokenAuth, token_from
 from rigconsole.api.deps import ReaderDep, RigDep
+from rigconsole.api.responses import ConsoleConfigOut, TeleopSchema
 from rigconsole.api.state import build_state
 from rigconsole.api.teleop import TeleopSession
 from rigconsole.api.teleop_schema import PROTOCOL_VERSION, error, json_schema, out
@@ -30,7 +31,7 @@ log = logging.getLogger(__name__)
 router = APIRouter()
 
 
-@router.get("/api/console/config", tags=["console"])
+@router.get("/api/console/config", tags=["console"], response_model=ConsoleConfigOut)
 def console_config(rig: RigDep, role: ReaderDep) -> dict[str, Any]:
     """What the operator page needs: the site's gamepad mapping (config/gamepad.toml), the
     teleop timing, speed levels and PTU limits, and the caller's role."""
@@ -48,7 +49,7 @@ def console_config(rig: RigDep, role: ReaderDep) -> dict[str, Any]:
     }
 
 
-@router.get("/api/teleop/schema", tags=["console"])
+@router.get("/api/teleop/schema", tags=["console"], response_model=TeleopSchema)
 def teleop_schema(_role: ReaderDep) -> dict[str, Any]:
     """JSON Schema of the messages a client sends on /ws/teleop."""
     return json_schema()
@@ -118,7 +119,7 @@ async def _send_state(ws: WebSocket, session: TeleopSession) -> None:
                     t_server_ms=time.monotonic() * 1000.0,
                     ack_seq=session.last_seq,
                     ack_t_client_ms=session.last_t_client_ms,
-                    state=state,
+                    state=state.model_dump(mode="json"),
                     lease=rig.lease.describe(session.client_id),
                     teleop=session.teleop_state(),
                 )

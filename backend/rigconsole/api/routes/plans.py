@@ -19,6 +19,7 @@ from pydantic import Field, field_validator
 from rigconsole.api.deps import OperatorDep, ReaderDep, RigDep
 from rigconsole.api.errors import error_response
 from rigconsole.api.openapi import errors
+from rigconsole.api.responses import PlanList, PlanOut, PoseDeleted, PoseList, SavedPose
 from rigconsole.api.schemas import SQLITE_MAX_INT, StrictBody
 from rigconsole.planning.errors import PlanConflict, PlanRefused
 from rigconsole.planning.goals import Goal
@@ -67,7 +68,12 @@ class SavePoseRequest(StrictBody):
     name: PoseName = Field(description="name for the current configuration")
 
 
-@router.post("/plans", status_code=status.HTTP_201_CREATED, responses=errors(409, 503))
+@router.post(
+    "/plans",
+    status_code=status.HTTP_201_CREATED,
+    response_model=PlanOut,
+    responses=errors(409, 503),
+)
 def create_plan(body: PlanRequest, rig: RigDep, role: OperatorDep) -> dict[str, Any]:
     """Plan a collision-free motion from the current configuration to the goal.
 
@@ -78,13 +84,13 @@ def create_plan(body: PlanRequest, rig: RigDep, role: OperatorDep) -> dict[str, 
     return rig.plans.create(body.goal(), role.value)
 
 
-@router.get("/plans")
+@router.get("/plans", response_model=PlanList)
 def list_plans(rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
     """The most recent plans (newest first)."""
     return {"plans": rig.plans.recent()}
 
 
-@router.get("/plans/{plan_id}", responses=errors(404))
+@router.get("/plans/{plan_id}", response_model=PlanOut, responses=errors(404))
 def get_plan(plan_id: PlanId, rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
     plan = rig.plans.get(plan_id)
     if plan is None:
@@ -95,6 +101,7 @@ def get_plan(plan_id: PlanId, rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
 @router.post(
     "/plans/{plan_id}/execute",
     status_code=status.HTTP_202_ACCEPTED,
+    response_model=PlanOut,
     responses=errors(404, 409, 503),
 )
 def execute_plan(plan_id: PlanId, rig: RigDep, role: OperatorDep) -> dict[str, Any]:
@@ -109,19 +116,21 @@ def execute_plan(plan_id: PlanId, rig: RigDep, role: OperatorDep) -> dict[str, A
         raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from exc
 
 
-@router.get("/poses")
+@router.get("/poses", response_model=PoseList)
 def list_poses(rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
     """Named poses: from config and saved by operators."""
     return {"poses": rig.plans.poses()}
 
 
-@router.post("/poses", status_code=status.HTTP_201_CREATED, responses=errors(409))
+@router.post(
+    "/poses", status_code=status.HTTP_201_CREATED, response_model=SavedPose, responses=errors(409)
+)
 def save_pose(body: SavePoseRequest, rig: RigDep, role: OperatorDep) -> dict[str, Any]:
     """Save the arm's current configuration under a name (persisted)."""
     return {"name": body.name, "q_rad": rig.plans.save_pose(body.name, role.value)}
 
 
-@router.delete("/poses/{name}", responses=errors(404, 409))
+@router.delete("/poses/{name}", response_model=PoseDeleted, responses=errors(404, 409))
 def delete_pose(
     name: Annotated[str, Path(max_length=64)], rig: RigDep, _role: OperatorDep
 ) -> dict[str, Any]:

@@ -11,6 +11,7 @@ from pydantic import BaseModel, Field
 
 from rigconsole.api.deps import AnyOperatorDep, OperatorDep, ReaderDep, RigDep
 from rigconsole.api.openapi import errors
+from rigconsole.api.responses import MapChoice, MapState, ScanDeleted, ScanList, ScanOut, ScanPoints
 from rigconsole.api.schemas import SQLITE_MAX_INT, RowId, StrictBody
 from rigconsole.errors import BadRequest
 from rigconsole.mapping.formats import FormatError, format_3dmapdata, format_ply, parse_3dmapdata
@@ -19,6 +20,14 @@ from rigconsole.rig import RigService
 router = APIRouter(tags=["scans"])
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 MAX_IMPORT_BYTES = 64 * 1024 * 1024
+# the import's body is the file's text, not JSON
+IMPORT_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "description": "a 3dmapdata.txt: the point count, then every x, every y, every z (m)",
+        "content": {"text/plain": {"schema": {"type": "string"}}},
+    }
+}
 ScanId = Annotated[int, Path(ge=1, le=SQLITE_MAX_INT, description="the scan's id")]
 
 
@@ -73,7 +82,7 @@ async def start_scan(body: ScanRequest, rig: RigDep, role: OperatorDep) -> ScanS
     return ScanStarted(id=scan_id)
 
 
-@router.get("/scans")
+@router.get("/scans", response_model=ScanList)
 def list_scans(
     rig: RigDep, _role: ReaderDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100
 ) -> dict[str, Any]:
@@ -81,13 +90,13 @@ def list_scans(
     return {"scans": [rig.scanner.describe(r) for r in rig.scanner.store.recent(limit=limit)]}
 
 
-@router.get("/scans/{scan_id}", responses=errors(404))
+@router.get("/scans/{scan_id}", response_model=ScanOut, responses=errors(404))
 def get_scan(scan_id: ScanId, rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
     """Status (running, complete, cancelled, failed), progress 0..1, parameters, counts."""
     return _record(rig, scan_id)
 
 
-@router.post("/scans/{scan_id}/cancel", responses=errors(404, 409))
+@router.post("/scans/{scan_id}/cancel", response_model=ScanOut, responses=errors(404, 409))
 def cancel_scan(scan_id: ScanId, rig: RigDep, _role: AnyOperatorDep) -> dict[str, Any]:
     """Stop a running scan (any operator, like stop); it ends "cancelled", points kept."""
     _record(rig, scan_id)
@@ -97,13 +106,26 @@ def cancel_scan(scan_id: ScanId, rig: RigDep, _role: AnyOperatorDep) -> dict[str
     return _record(rig, scan_id)
 
 
-@router.get("/scans/{scan_id}/points", response_model=None, responses=errors(404))
+@router.get(
+    "/scans/{scan_id}/points",
+    response_model=ScanPoints,
+    responses={
+        **errors(404),
+        200: {
+            "description": "json: the points; txt: 3dmapdata.txt; ply: ASCII PLY",
+            "content": {
+                "text/plain": {"schema": {"type": "string"}},
+                "application/x-ply": {"schema": {"type": "string"}},
+            },
+        },
+    },
+)
 def scan_points(
     scan_id: ScanId,
     rig: RigDep,
     _role: ReaderDep,
     format: Literal["json", "txt", "ply"] = "json",
-) -> Response | dict[str, Any]:
+) -> Response | ScanPoints:
     """Points in the base frame, metres: json, the old 3dmapdata.txt, or ASCII PLY."""
     _record(rig, scan_id)
     points = rig.scanner.store.points(scan_id)
@@ -114,10 +136,10 @@ def scan_points(
         )
     if format == "ply":
         return PlainTextResponse(format_ply(points), media_type="application/x-ply")
-    return {"id": scan_id, "frame": "base", "unit": "m", "points_m": points.round(5).tolist()}
+    return ScanPoints(id=scan_id, points_m=points.round(5).tolist())
 
 
-@router.delete("/scans/{scan_id}", responses=errors(404))
+@router.delete("/scans/{scan_id}", response_model=ScanDeleted, responses=errors(404, 409))
 def delete_scan(scan_id: ScanId, rig: RigDep, _role: OperatorDep) -> dict[str, Any]:
     """Delete a scan (409 while it runs); the active map drops it."""
     _record(rig, scan_id)
@@ -125,7 +147,13 @@ def delete_scan(scan_id: ScanId, rig: RigDep, _role: OperatorDep) -> dict[str, A
     return {"deleted": scan_id, "map": rig.scanner.map_state()}
 
 
-@router.post("/scans/import", status_code=status.HTTP_201_CREATED)
+@router.post(
+    "/scans/import",
+    status_code=status.HTTP_201_CREATED,
+    response_model=ScanOut,
+    responses=errors(413),
+    openapi_extra=IMPORT_BODY,
+)
 async def import_scan(request: Request, rig: RigDep, role: OperatorDep) -> dict[str, Any]:
     """Import a 3dmapdata.txt (body: the file's text; base frame, metres). Bad content is
     refused with 422 naming the line, and nothing is stored."""
@@ -147,13 +175,13 @@ async def import_scan(request: Request, rig: RigDep, role: OperatorDep) -> dict[
     return _record(rig, scan_id)
 
 
-@router.put("/map")
+@router.put("/map", response_model=MapChoice)
 def put_map(body: MapRequest, rig: RigDep, _role: OperatorDep) -> dict[str, Any]:
     """Choose the active map (the union of these scans); it feeds the collision guard."""
     return rig.scanner.set_map(body.scan_ids)
 
 
-@router.get("/map")
+@router.get("/map", response_model=MapState)
 def get_map(rig: RigDep, _role: ReaderDep) -> dict[str, Any]:
     """The active map: scan ids, point count, whether it is the default (latest complete)."""
     return rig.scanner.map_state()

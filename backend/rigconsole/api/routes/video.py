@@ -10,7 +10,9 @@ from pydantic import BaseModel, Field
 
 from rigconsole.api.deps import OperatorDep, ReaderDep
 from rigconsole.api.openapi import errors
+from rigconsole.api.responses import VideoInfo
 from rigconsole.api.schemas import StrictBody
+from rigconsole.api.state_schema import VideoStats
 from rigconsole.config import VideoPreset
 from rigconsole.errors import Conflict
 from rigconsole.video.service import VideoService
@@ -61,7 +63,7 @@ async def offer(body: OfferRequest, request: Request, role: ReaderDep) -> dict[s
     return await _video(request).answer(body.sdp, role.value, body.preset)
 
 
-@router.get("/video", responses=errors(409))
+@router.get("/video", response_model=VideoInfo, responses=errors(409))
 def get_video(request: Request, _role: ReaderDep) -> dict[str, Any]:
     """The stream's live figures (as in ``/api/state``'s ``video``) and the ICE servers a
     page should use (``video.ice_servers``; empty: host candidates only)."""
@@ -70,7 +72,7 @@ def get_video(request: Request, _role: ReaderDep) -> dict[str, Any]:
     return {**video.stats(), "ice_servers": servers}
 
 
-@router.put("/video/preset")
+@router.put("/video/preset", response_model=VideoStats, responses=errors(409))
 def put_preset(body: PresetRequest, request: Request, _role: OperatorDep) -> dict[str, Any]:
     """Switch every viewer's stream to 640x480, 800x600 or 1280x720 while it runs."""
     video = _video(request)

@@ -1,0 +1,176 @@
+"""The rig's state as typed models: ``GET /api/state``, every ``/ws/state`` message and the
+``state`` of ``/ws/teleop`` state messages are one :class:`RigState` (published in OpenAPI as
+``RigState``; ``GET /api/state/schema`` serves its JSON Schema).
+
+Field names are the fixed interface (DESIGN.md "Fixed interfaces"); more fields are welcome,
+renames are not. Every physical field carries its unit; a value that is not finite (no
+reading, beyond the horizon) is ``null``.
+"""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Out(BaseModel):
+    # fields added by a newer source pass through (more fields are welcome)
+    model_config = ConfigDict(extra="allow", serialize_by_alias=True, validate_by_name=True)
+
+
+class RobotState(_Out):
+    q_rad: list[float] = Field(description="measured joint angles (5), radians")
+    setpoint_q_rad: list[float] = Field(description="the servo loop's setpoint (5), radians")
+    qd_rad_s: list[float] = Field(description="setpoint joint velocities (5), rad/s")
+    tcp_m: list[float] = Field(description="tool centre point in the base frame (x, y, z), m")
+    tool_pitch_rad: float
+    tool_roll_rad: float
+    homed: bool
+    initialized: bool
+    busy: str | None = Field(description="initializing, homing, ... or null when idle")
+    gripper_m: float = Field(description="gripper opening, metres")
+    mode: str = Field(description="joint or xyz")
+    speed_level: int
+    speed_fraction: float = Field(description="the speed setting as a fraction of the maximum")
+    status: str
+    command_source: str | None = None
+
+
+class PtuLimits(_Out):
+    pan_min: float
+    pan_max: float
+    tilt_min: float
+    tilt_max: float
+
+
+class PtuStatus(_Out):
+    pan_rad: float
+    tilt_rad: float
+    limits_rad: PtuLimits
+    fault: str | None = None
+    age_s: float | None = Field(description="age of the last position reading, seconds")
+
+
+class SensorState(_Out):
+    voltages_v: list[float] = Field(description="the IR sensors' output voltages, volts")
+    distances_m: list[float | None] = Field(description="distances (null: out of range), m")
+    fault: str | None = None
+
+
+class GuardState(_Out):
+    """The collision guard explained (also ``GET /api/guard``). Before the first servo tick
+    only status, clearance_m, margin_m, override and no_map are known."""
+
+    status: str = Field(description="clear, slowing, stopped, moving_away, override, ...")
+    clearance_m: float | None = Field(description="at the current setpoint; null: beyond reach")
+    margin_m: float = Field(description="clearance needed ahead at the current speed, m")
+    override: bool
+    no_map: bool
+    required_m: float | None = None
+    stopping_distance_m: float | None = None
+    slow_down_m: float | None = None
+    speed_scale: float | None = None
+    closest_capsule: str | None = None
+    closest_point_m: list[float] | None = None
+    obstacle: str | None = None
+    other_capsule: str | None = None
+    override_expires_in_s: float | None = None
+    override_by: str | None = None
+    map_points: int | None = None
+    map_id: str | None = None
+    map_age_s: float | None = None
+    stops: int | None = None
+    reason: str | None = None
+    base_margin_m: float | None = None
+
+
+class ScanProgress(_Out):
+    id: int
+    kind: str
+    status: str = Field(description="running, complete, cancelled or failed")
+    progress: float = Field(description="0..1")
+    point_count: int
+
+
+class LeaseRequest(_Out):
+    from_: str = Field(alias="from", description="who asks for control")
+    age_s: float
+    passes_in_s: float
+
+
+class LeaseState(_Out):
+    holder: str | None = Field(description="the label of the connection holding control")
+    held_for_s: float | None
+    operators: int = Field(description="operator connections on /ws/teleop")
+    request: LeaseRequest | None
+    you_hold: bool | None = Field(None, description="/ws/teleop only: this connection holds it")
+    request_yours: bool | None = None
+
+
+class PlanProgress(_Out):
+    id: int
+    status: str
+    progress: float = Field(description="0..1")
+    duration_s: float
+    reason: str
+    elapsed_s: float | None
+
+
+class VideoClient(_Out):
+    id: int
+    role: str
+    state: str
+    fps: float | None = None
+    fps_min: float | None = None
+    latency_ms: float | None = None
+    mbps: float | None = None
+
+
+class VideoStats(_Out):
+    enabled: bool
+    codec: str
+    presets: list[str]
+    rate_hz: float
+    preset: str
+    fanout: bool
+    viewers: int
+    signal: bool
+    fps: float
+    fps_min: float
+    mbps_per_eye: float
+    encode_ms: float | None
+    latency_ms: float | None
+    clients: list[VideoClient]
+
+
+class LoopState(_Out):
+    rate_hz: float
+    tick: int
+    t_s: float = Field(description="the servo clock, seconds")
+    period_ms_p50: float
+    period_ms_p99: float
+    compute_ms_p50: float
+    compute_ms_p99: float
+    overruns: int
+
+
+class SimState(_Out):
+    true_clearance_m: float | None = Field(
+        description="exact clearance between the arm model and the world's geometry, m"
+    )
+    contacts: int = Field(description="control ticks the arm has spent in contact")
+    time_scale: float
+
+
+class RigState(_Out):
+    """The whole rig's state (``GET /api/state``, ``/ws/state``)."""
+
+    robot: RobotState
+    ptu: PtuStatus
+    sensors: SensorState
+    guard: GuardState
+    scan: ScanProgress | None = Field(description="the running (or last) scan, or null")
+    lease: LeaseState
+    plan: PlanProgress | None = Field(description="the running (or last) plan, or null")
+    video: VideoStats | None = Field(description="null when video is off")
+    loop: LoopState
+    sim: SimState | None = Field(None, description="simulation only")
