@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -19,6 +20,7 @@ from rigconsole import __version__
 from rigconsole.api import ws_teleop
 from rigconsole.api.auth import TokenAuth, token_from
 from rigconsole.api.errors import install_error_handlers
+from rigconsole.api.limits import IMPORT_PATH, BodySizeLimit, RateLimiter
 from rigconsole.api.openapi import document_errors
 from rigconsole.api.routes import events as events_routes
 from rigconsole.api.routes import guard, ptu, robot, state
@@ -99,6 +101,13 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
     app.state.settings = settings
     app.state.config = cfg
     install_error_handlers(app)
+    # limits (config/limits.toml): body sizes before anything reads a body; costly commands
+    app.state.rate_limiter = RateLimiter.from_config(cfg.limits, time.monotonic)
+    app.add_middleware(
+        BodySizeLimit,
+        max_bytes=cfg.limits.max_body_bytes,
+        per_path={IMPORT_PATH: cfg.limits.max_import_bytes},
+    )
     plans_routes.install_plan_errors(app)  # planning refusals: reason code + details
     app.include_router(plans_routes.router, prefix="/api")
     for module in (state, robot, ptu, guard, events_routes, scans_routes, video_routes):

@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from rigconsole.limits_config import LimitsConfig
 from rigconsole.mapping.params import ScanConfig
 from rigconsole.operator_config import GamepadConfig, TeleopConfig
 
@@ -29,6 +30,7 @@ DEFAULT_FILES = (
     "teleop.toml",
     "gamepad.toml",
     "scan.toml",
+    "limits.toml",
 )
 
 Vec3 = tuple[float, float, float]
@@ -392,6 +394,7 @@ class ConsoleConfig(_Frozen):
     teleop: TeleopConfig = TeleopConfig()
     scan: ScanConfig = ScanConfig()  # config/scan.toml
     gamepad: GamepadConfig  # config/gamepad.toml
+    limits: LimitsConfig = LimitsConfig()  # config/limits.toml
 
     @model_validator(mode="after")
     def _guard_off_only_in_simulation(self) -> ConsoleConfig:

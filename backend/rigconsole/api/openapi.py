@@ -30,7 +30,7 @@ DESCRIPTIONS: dict[int, str] = {
     403: "a supervisor token: read-only",
     404: "no such resource",
     409: "a state conflict (not homed, busy, scan running, the control lease held by another)",
-    413: "the request body is larger than api.max_body_bytes",
+    413: "the body is larger than limits.max_body_bytes (imports: limits.max_import_bytes)",
     422: "a value was refused: which field and why",
     429: "too many costly requests from this client: retry after Retry-After seconds",
     503: "a device fault, or the service is off",
@@ -87,7 +87,7 @@ def codes_for(route: APIRoute) -> set[int]:
     has_params = bool(d.path_params or d.query_params or d.header_params or d.cookie_params)
     if route.body_field is not None or has_params or _flat_params(d):
         codes.add(422)
-    if route.body_field is not None or getattr(route.endpoint, "reads_body", False):
+    if route.body_field is not None:
         codes.update({413, 422})
     return codes
 

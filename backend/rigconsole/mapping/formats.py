@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,6 +19,8 @@ from numpy.typing import NDArray
 F64 = NDArray[np.float64]
 # an import larger than this many points is refused (a map from the IR sensors has thousands)
 MAX_IMPORT_POINTS = 2_000_000
+# streamed exports come in pieces of this many lines
+CHUNK_LINES = 20_000
 
 
 class FormatError(ValueError):
@@ -30,9 +33,16 @@ class FormatError(ValueError):
 
 def format_3dmapdata(points_m: F64) -> str:
     """The old text format: count, all x, all y, all z (metres, base frame)."""
+    return "".join(iter_3dmapdata(points_m))
+
+
+def iter_3dmapdata(points_m: F64, chunk_lines: int = CHUNK_LINES) -> Iterator[str]:
+    """:func:`format_3dmapdata` in pieces of ``chunk_lines`` lines, for a streamed answer."""
     p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
-    values = [str(p.shape[0])] + [repr(float(v)) for v in p.T.reshape(-1)]
-    return "\n".join(values) + "\n"
+    yield f"{p.shape[0]}\n"
+    values = p.T.reshape(-1)
+    for i in range(0, values.shape[0], chunk_lines):
+        yield "".join(f"{float(v)!r}\n" for v in values[i : i + chunk_lines])
 
 
 def parse_3dmapdata(text: str) -> F64:
@@ -71,6 +81,16 @@ def parse_3dmapdata(text: str) -> F64:
 
 
 def format_ply(points_m: F64, *, comment: str = "rigconsole scan, base frame, metres") -> str:
+    return "".join(iter_ply(points_m, comment=comment))
+
+
+def iter_ply(
+    points_m: F64,
+    *,
+    comment: str = "rigconsole scan, base frame, metres",
+    chunk_lines: int = CHUNK_LINES,
+) -> Iterator[str]:
+    """ASCII PLY in pieces of ``chunk_lines`` vertices, for a streamed answer."""
     p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
     header = [
         "ply",
@@ -82,8 +102,9 @@ def format_ply(points_m: F64, *, comment: str = "rigconsole scan, base frame, me
         "property float z",
         "end_header",
     ]
-    body = [f"{x:.6f} {y:.6f} {z:.6f}" for x, y, z in p]
-    return "\n".join(header + body) + "\n"
+    yield "\n".join(header) + "\n"
+    for i in range(0, p.shape[0], chunk_lines):
+        yield "".join(f"{x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in p[i : i + chunk_lines])
 
 
 def parse_ply_ascii(text: str) -> F64:

@@ -18,6 +18,7 @@ from pydantic import Field, field_validator
 
 from rigconsole.api.deps import OperatorDep, ReaderDep, RigDep
 from rigconsole.api.errors import error_response
+from rigconsole.api.limits import rate_limited
 from rigconsole.api.openapi import errors
 from rigconsole.api.responses import PlanList, PlanOut, PoseDeleted, PoseList, SavedPose
 from rigconsole.api.schemas import SQLITE_MAX_INT, StrictBody
@@ -73,6 +74,7 @@ class SavePoseRequest(StrictBody):
     status_code=status.HTTP_201_CREATED,
     response_model=PlanOut,
     responses=errors(409, 503),
+    dependencies=[rate_limited("plans")],
 )
 def create_plan(body: PlanRequest, rig: RigDep, role: OperatorDep) -> dict[str, Any]:
     """Plan a collision-free motion from the current configuration to the goal.

@@ -6,6 +6,7 @@ import numpy as np
 from fastapi import APIRouter, status
 
 from rigconsole.api.deps import AnyOperatorDep, OperatorDep, RigDep
+from rigconsole.api.limits import rate_limited
 from rigconsole.api.openapi import errors
 from rigconsole.api.schemas import (
     Accepted,
@@ -82,6 +83,7 @@ def gripper(body: GripperRequest, rig: RigDep, _role: OperatorDep) -> Accepted:
     status_code=status.HTTP_202_ACCEPTED,
     response_model=GotoAccepted,
     responses=errors(503),
+    dependencies=[rate_limited("goto")],
 )
 def goto(body: GotoRequest, rig: RigDep, role: OperatorDep) -> GotoAccepted:
     """Move to a named pose or a joint goal: plan a collision-free path, then execute it

@@ -2,24 +2,34 @@
 
 from __future__ import annotations
 
+import json
+from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from fastapi import APIRouter, HTTPException, Path, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import PlainTextResponse, Response
+from fastapi.responses import Response, StreamingResponse
+from numpy.typing import NDArray
 from pydantic import BaseModel, Field
 
 from rigconsole.api.deps import AnyOperatorDep, OperatorDep, ReaderDep, RigDep
+from rigconsole.api.limits import rate_limited
 from rigconsole.api.openapi import errors
 from rigconsole.api.responses import MapChoice, MapState, ScanDeleted, ScanList, ScanOut, ScanPoints
 from rigconsole.api.schemas import SQLITE_MAX_INT, RowId, StrictBody
 from rigconsole.errors import BadRequest
-from rigconsole.mapping.formats import FormatError, format_3dmapdata, format_ply, parse_3dmapdata
+from rigconsole.mapping.formats import (
+    CHUNK_LINES,
+    FormatError,
+    iter_3dmapdata,
+    iter_ply,
+    parse_3dmapdata,
+)
 from rigconsole.rig import RigService
 
 router = APIRouter(tags=["scans"])
 Finite = Annotated[float, Field(allow_inf_nan=False)]
-MAX_IMPORT_BYTES = 64 * 1024 * 1024
 # the import's body is the file's text, not JSON
 IMPORT_BODY: dict[str, Any] = {
     "requestBody": {
@@ -74,6 +84,7 @@ def _record(rig: RigService, scan_id: int) -> dict[str, Any]:
     status_code=status.HTTP_202_ACCEPTED,
     response_model=ScanStarted,
     responses=errors(503),
+    dependencies=[rate_limited("scans")],
 )
 async def start_scan(body: ScanRequest, rig: RigDep, role: OperatorDep) -> ScanStarted:
     """Start a scan (the arm must be homed and still; it is held still until the scan ends)."""
@@ -125,18 +136,30 @@ def scan_points(
     rig: RigDep,
     _role: ReaderDep,
     format: Literal["json", "txt", "ply"] = "json",
-) -> Response | ScanPoints:
-    """Points in the base frame, metres: json, the old 3dmapdata.txt, or ASCII PLY."""
+) -> Response:
+    """Points in the base frame, metres: json, the old 3dmapdata.txt, or ASCII PLY. Streamed:
+    the text is made piece by piece on a worker thread, never on the event loop."""
     _record(rig, scan_id)
     points = rig.scanner.store.points(scan_id)
     if format == "txt":
-        return PlainTextResponse(
-            format_3dmapdata(points),
+        return StreamingResponse(
+            iter_3dmapdata(points),
+            media_type="text/plain; charset=utf-8",
             headers={"Content-Disposition": f'attachment; filename="3dmapdata_{scan_id}.txt"'},
         )
     if format == "ply":
-        return PlainTextResponse(format_ply(points), media_type="application/x-ply")
-    return ScanPoints(id=scan_id, points_m=points.round(5).tolist())
+        return StreamingResponse(iter_ply(points), media_type="application/x-ply")
+    return StreamingResponse(_iter_points_json(scan_id, points), media_type="application/json")
+
+
+def _iter_points_json(scan_id: int, points: NDArray[np.float64]) -> Iterator[str]:
+    """The JSON body of :class:`ScanPoints`, in pieces."""
+    yield f'{{"id": {scan_id}, "frame": "base", "unit": "m", "points_m": ['
+    rounded = points.round(5)
+    for i in range(0, rounded.shape[0], CHUNK_LINES):
+        rows = json.dumps(rounded[i : i + CHUNK_LINES].tolist())[1:-1]
+        yield ("" if i == 0 else ", ") + rows
+    yield "]}"
 
 
 @router.delete("/scans/{scan_id}", response_model=ScanDeleted, responses=errors(404, 409))
@@ -153,26 +176,31 @@ def delete_scan(scan_id: ScanId, rig: RigDep, _role: OperatorDep) -> dict[str, A
     response_model=ScanOut,
     responses=errors(413),
     openapi_extra=IMPORT_BODY,
+    dependencies=[rate_limited("imports")],
 )
 async def import_scan(request: Request, rig: RigDep, role: OperatorDep) -> dict[str, Any]:
     """Import a 3dmapdata.txt (body: the file's text; base frame, metres). Bad content is
-    refused with 422 naming the line, and nothing is stored."""
-    body = await request.body()
-    if len(body) > MAX_IMPORT_BYTES:
-        raise BadRequest(f"the file is larger than {MAX_IMPORT_BYTES} bytes", field="body")
-    try:
-        points = parse_3dmapdata(body.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise BadRequest(f"not UTF-8 text (byte {exc.start})", field="body") from None
-    except FormatError as exc:
-        raise BadRequest(str(exc), field=f"line {exc.line}") from None
-    scan_id = rig.scanner.store.add_complete(
-        "import", points, {"format": "3dmapdata.txt"}, role.value
+    refused with 422 naming the line, and nothing is stored. The body streams in (at most
+    limits.max_import_bytes: 413 beyond) and is parsed and stored on a worker thread."""
+    chunks = [chunk async for chunk in request.stream()]
+    points = await run_in_threadpool(_parse_import, chunks)
+    scan_id = await run_in_threadpool(
+        rig.scanner.store.add_complete, "import", points, {"format": "3dmapdata.txt"}, role.value
     )
     rig.events.record(
         "scan_imported", f"imported {points.shape[0]} points as scan {scan_id}", role=role.value
     )
     return _record(rig, scan_id)
+
+
+def _parse_import(chunks: list[bytes]) -> NDArray[np.float64]:
+    """The uploaded file's points (worker thread): 422 naming the line for bad content."""
+    try:
+        return parse_3dmapdata(b"".join(chunks).decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise BadRequest(f"not UTF-8 text (byte {exc.start})", field="body") from None
+    except FormatError as exc:
+        raise BadRequest(str(exc), field=f"line {exc.line}") from None
 
 
 @router.put("/map", response_model=MapChoice)
