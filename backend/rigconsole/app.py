@@ -12,7 +12,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import FastAPI, WebSocket, WebSocketDisconnect
+from fastapi import Depends, FastAPI, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
@@ -28,6 +28,7 @@ from rigconsole.api.routes import plans as plans_routes
 from rigconsole.api.routes import scans as scans_routes
 from rigconsole.api.routes import video as video_routes
 from rigconsole.api.state import build_state
+from rigconsole.api.strict_routes import strict_request
 from rigconsole.clock import Clock, MonotonicClock, ScaledClock
 from rigconsole.config import ConsoleConfig, load_config
 from rigconsole.hardware.registry import build_devices
@@ -96,6 +97,8 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
         description="Operator console for a remotely operated inspection arm. SI units and "
         "radians throughout; every command needs the operator token.",
         lifespan=lifespan,
+        # unknown query parameters are refused; a literal path's missing method is a 405
+        dependencies=[Depends(strict_request)],
     )
     app.state.auth = TokenAuth(settings.operator_token, settings.supervisor_token)
     app.state.settings = settings

@@ -219,3 +219,29 @@ def test_every_api_route_documents_a_response_schema(client: TestClient) -> None
             ok = next(v for k, v in op["responses"].items() if k.startswith("2"))
             schema = ok.get("content", {}).get("application/json", {}).get("schema")
             assert schema, f"{method.upper()} {path} has no response schema"
+
+
+# ---- query parameters and methods -------------------------------------------------------------
+
+
+def test_unknown_or_repeated_query_parameters_are_422_naming_them(client: TestClient) -> None:
+    _refused(client.get("/api/events?limt=5", headers=OP), "limt")
+    _refused(client.get("/api/events?limit=5&limit=6", headers=OP), "limit")
+    assert client.get("/api/events?limit=5", headers=OP).status_code == 200
+
+
+def test_a_missing_method_is_405_allowing_exactly_the_resources_methods(
+    client: TestClient,
+) -> None:
+    r = client.request("OPTIONS", "/api/plans", headers=OP)
+    assert r.status_code == 405 and r.json()["error"] == "method_not_allowed"
+    assert set(r.headers["allow"].split(", ")) == {"GET", "HEAD", "POST"}
+    r = client.get("/api/scans/import", headers=OP)  # not GET /api/scans/{scan_id}
+    assert r.status_code == 405 and r.headers["allow"] == "POST"
+
+
+def test_an_undecodable_body_is_422_not_400(client: TestClient) -> None:
+    r = client.post(
+        "/api/robot/jog", headers={**OP, "Content-Type": "application/json"}, content=b"\xff\xfe"
+    )
+    assert r.status_code == 422 and r.json()["error"] == "invalid_request"

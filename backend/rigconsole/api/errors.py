@@ -18,6 +18,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from rigconsole.api.schemas import ErrorBody, ValidationErrorBody, ValidationIssue
+from rigconsole.api.strict_routes import allow_header, route_table
 from rigconsole.errors import BadRequest, Conflict
 from rigconsole.hardware.errors import DeviceError, NotReady
 from rigconsole.kinematics.arm import IKError
@@ -86,10 +87,15 @@ def install_error_handlers(app: FastAPI) -> None:
         return JSONResponse(validation_body(exc).model_dump(), status_code=422)
 
     @app.exception_handler(StarletteHTTPException)
-    async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        if exc.status_code == 400:  # FastAPI: a body it could not decode is bad input: 422
+            return error_response(422, "invalid_request", f"body: {detail}", field="body")
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:  # exactly the methods of the resource asked for
+            headers.update(allow_header(route_table(request.app).allowed(request.url.path)))
         return error_response(
-            exc.status_code, error_code(exc.status_code), detail, headers=exc.headers
+            exc.status_code, error_code(exc.status_code), detail, headers=headers or None
         )
 
     @app.exception_handler(BadRequest)
