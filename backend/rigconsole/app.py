@@ -35,6 +35,7 @@ from rigconsole.hardware.registry import build_devices
 from rigconsole.rig import RigService
 from rigconsole.settings import Settings
 from rigconsole.storage.db import Database, EventLog
+from rigconsole.storage.retention import EventRetention
 from rigconsole.video.service import start_video
 from rigconsole.viz import proxy as viz_proxy
 from rigconsole.viz import start_viz
@@ -68,6 +69,14 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         db = Database(cfg.storage.db_path)
         events = EventLog(db)
+        # event log retention (config [storage]): now, then periodically on its own thread
+        retention = EventRetention(
+            events,
+            max_age_s=cfg.storage.events_max_age_s,
+            max_rows=cfg.storage.events_max_rows,
+            period_s=cfg.storage.events_prune_period_s,
+        )
+        await asyncio.to_thread(retention.start)
         devices = build_devices(cfg, make_sim_clock(cfg))
         rig = RigService(cfg, devices, MonotonicClock(), events)
         await asyncio.to_thread(rig.start)
@@ -88,6 +97,7 @@ def create_app(settings: Settings, *, config: ConsoleConfig | None = None) -> Fa
             if viz is not None:
                 await asyncio.to_thread(viz.stop)  # type: ignore[attr-defined]
             await asyncio.to_thread(rig.close)
+            retention.stop()
             events.close()
             db.close()
 

@@ -306,6 +306,12 @@ class SimConfig(_Frozen):
 
 class StorageConfig(_Frozen):
     db_path: str = "rigconsole.db"
+    # event log retention (storage/retention.py), at start-up and every events_prune_period_s:
+    # events older than this go (90 days) ...
+    events_max_age_s: Annotated[float, Field(ge=3600, le=10 * 365 * 86400)] = 90 * 86400
+    # ... and beyond the newest this many the oldest go (a busy day logs tens of thousands)
+    events_max_rows: Annotated[int, Field(ge=1000, le=100_000_000)] = 1_000_000
+    events_prune_period_s: Annotated[float, Field(ge=1, le=86400)] = 3600
 
 
 VideoPreset = Literal["640x480", "800x600", "1280x720"]

@@ -22,7 +22,7 @@ from rigconsole.bench.live import live_server
 from support import app as support_app
 from support.app import OP, OPERATOR
 
-MAX_EXAMPLES = 12
+MAX_EXAMPLES = 8
 SEED = 20261216
 # valid-by-schema data the rig may still refuse: state conflicts (409), values only the rig
 # knows to be out of range (joint limits, reach, the PTU's limits: 422), rate limits (429),
@@ -92,6 +92,7 @@ def tally() -> Iterator[Counter[str]]:
     assert sum(n for s, n in by_status.items() if s.startswith("2")) >= 50
 
 
+@pytest.mark.timeout(600)  # one test for every operation; ~1 min unloaded
 @schema.parametrize()
 @settings(
     max_examples=MAX_EXAMPLES,

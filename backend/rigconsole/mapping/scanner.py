@@ -306,7 +306,16 @@ class ScanService:
 
     # ---- the active map ------------------------------------------------------------------
     def load_map(self) -> None:
-        """At start-up: the stored active map (if any) into the collision world."""
+        """At start-up: an event for every scan a crash interrupted, then the stored active
+        map (if any) into the collision world."""
+        for scan_id, kind in self.store.interrupted:
+            self.rig.events.record(
+                "scan_interrupted",
+                f"{kind} scan {scan_id} was interrupted (the console stopped while it ran): "
+                "marked failed",
+                data={"id": scan_id, "kind": kind},
+            )
+        self.store.interrupted = []
         if self.store.active_ids():
             self.refresh_map()
 

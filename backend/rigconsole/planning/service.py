@@ -77,7 +77,15 @@ class PlanService:
         rig.loop.hooks.append(self._on_tick)
 
     def start(self) -> None:
-        """Compile the planner's kernels on the worker, off the control loop."""
+        """Log every plan a crash interrupted; compile the planner's kernels on the worker,
+        off the control loop."""
+        for plan_id in self.store.interrupted:
+            self.rig.events.record(
+                "plan_interrupted",
+                f"plan {plan_id} was interrupted (the console stopped while it ran): aborted",
+                data={"id": plan_id},
+            )
+        self.store.interrupted = []
         self._worker.submit(self._warmup)
 
     def close(self) -> None:

@@ -3,6 +3,8 @@
 A plan row keeps its goal, summary, waypoints and how it ended; the sampled trajectory lives in
 memory only (a plan from before a restart is stale anyway: the world version starts afresh).
 Saved poses are the operator's named configurations ("save the current configuration as ...").
+A plan left "executing" by a process that died is marked aborted when the store opens and
+listed in :attr:`PlanStore.interrupted` (the plan service logs an event for each).
 """
 
 from __future__ import annotations
@@ -52,6 +54,12 @@ class PlanStore:
         for stmt in SCHEMA.split(";"):
             if stmt.strip():
                 db.execute(stmt)
+        # plans left "executing" by a process that died: aborted, remembered for an event
+        rows = db.query(
+            "UPDATE plans SET status = 'aborted', reason = 'interrupted: the console stopped "
+            "while the plan ran' WHERE status = 'executing' RETURNING id"
+        )
+        self.interrupted: list[int] = sorted(int(r[0]) for r in rows)
 
     # ---- plans ------------------------------------------------------------------------------
     def add(

@@ -4,7 +4,8 @@ Every scan keeps its kind, parameters, start and end (wall time), duration on th
 clock, status (running, complete, cancelled, failed), the arm pose it was taken at, reading and
 point counts and the points themselves (base frame, metres, float32 (N, 3) little-endian). The
 active map selection is one row: NULL means "the latest complete scan" (the default).
-A scan left "running" by a process that died is marked failed when the store opens.
+A scan left "running" by a process that died is marked failed when the store opens, and
+listed in :attr:`ScanStore.interrupted` (the scan service logs an event for each).
 """
 
 from __future__ import annotations
@@ -110,10 +111,12 @@ class ScanStore:
         columns = {row[1] for row in db.query("PRAGMA table_info(scans)")}
         if "progress" not in columns:  # a database from before progress was stored
             db.execute("ALTER TABLE scans ADD COLUMN progress REAL NOT NULL DEFAULT 0")
-        db.execute(
+        # scans left "running" by a process that died: failed, and remembered for an event
+        rows = db.query(
             "UPDATE scans SET status = 'failed', message = 'interrupted: the console stopped "
-            "while the scan ran' WHERE status = 'running'"
+            "while the scan ran' WHERE status = 'running' RETURNING id, kind"
         )
+        self.interrupted: list[tuple[int, str]] = sorted((int(r[0]), str(r[1])) for r in rows)
 
     # ---- scans ---------------------------------------------------------------------------
     def create(
