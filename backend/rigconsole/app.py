@@ -13,7 +13,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
-from fastapi import FastAPI, WebSocket, WebSocketDisconnect
+from fastapi import Depends, FastAPI, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
@@ -23,6 +23,8 @@ from rigconsole.api.auth import TokenAuth
 from rigconsole.api.docs import install_docs
 from rigconsole.api.errors import install_error_handlers
 from rigconsole.api.gate import AuthGate, OriginPolicy, principal_of
+from rigconsole.api.limits import IMPORT_PATH, BodySizeLimit, RateLimiter
+from rigconsole.api.openapi import document_errors
 from rigconsole.api.routes import events as events_routes
 from rigconsole.api.routes import guard, ptu, robot, state
 from rigconsole.api.routes import plans as plans_routes
@@ -32,11 +34,13 @@ from rigconsole.api.routes import video as video_routes
 from rigconsole.api.sessions import SessionStore
 from rigconsole.api.state import build_state
 from rigconsole.api.state_hub import StateHub, TooManyClients
+from rigconsole.api.strict_routes import strict_request
 from rigconsole.clock import MonotonicClock
 from rigconsole.config import ConsoleConfig, load_config
 from rigconsole.rig import RigService
 from rigconsole.settings import Settings
 from rigconsole.storage.db import Database, EventLog
+from rigconsole.storage.retention import EventRetention
 from rigconsole.video.service import start_video
 from rigconsole.viz import start_viz
 
@@ -67,11 +71,21 @@ def create_app(
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         db = Database(cfg.storage.db_path)
         events = EventLog(db)
+        # event log retention (config [storage]): now, then periodically on its own thread
+        retention = EventRetention(
+            events,
+            max_age_s=cfg.storage.events_max_age_s,
+            max_rows=cfg.storage.events_max_rows,
+            period_s=cfg.storage.events_prune_period_s,
+        )
+        await asyncio.to_thread(retention.start)
         # starts the control core process (core/) and waits for its first state
         rig = RigService(cfg, events, MonotonicClock())
         await asyncio.to_thread(rig.start)
         app.state.rig = rig
-        app.state.hub = StateHub(lambda: build_state(rig), cfg.teleop.state_rate_hz)
+        app.state.hub = StateHub(
+            lambda: build_state(rig).model_dump_json(), cfg.teleop.state_rate_hz
+        )
         # the 3D view: viser on 127.0.0.1:viser_port, reached through /viz/ (api/viz_proxy.py)
         viz = await asyncio.to_thread(
             start_viz, rig, enabled=settings.viz, port=settings.viser_port
@@ -89,6 +103,7 @@ def create_app(
             if viz is not None:
                 await asyncio.to_thread(viz.stop)  # type: ignore[attr-defined]
             await asyncio.to_thread(rig.close)
+            retention.stop()
             events.close()
             db.close()
 
@@ -101,6 +116,8 @@ def create_app(
         lifespan=lifespan,
         docs_url=None,  # /docs: Swagger UI from vendored files (api/docs.py)
         redoc_url=None,
+        # unknown query parameters are refused; a literal path's missing method is a 405
+        dependencies=[Depends(strict_request)],
     )
     app.state.auth = TokenAuth(settings.operator_token, settings.supervisor_token)
     sessions = app.state.sessions = SessionStore(
@@ -113,6 +130,13 @@ def create_app(
     def report(kind: str, message: str, data: dict[str, Any]) -> None:
         app.state.rig.events.post(kind, message, data=data)  # app.state.rig: the lifespan
 
+    # body sizes (config/limits.toml) inside the gate: no credentials is 401 before anything,
+    # a body too large is 413 before anything reads it (the last added middleware is outermost)
+    app.add_middleware(
+        BodySizeLimit,
+        max_bytes=cfg.limits.max_body_bytes,
+        per_path={IMPORT_PATH: cfg.limits.max_import_bytes},
+    )
     # credentials before any body is read, secrets out of URLs, Origin checks (api/gate.py)
     app.add_middleware(
         AuthGate,
@@ -125,6 +149,8 @@ def create_app(
     app.state.settings = settings
     app.state.config = cfg
     install_error_handlers(app)
+    # rate limits on costly commands (config/limits.toml)
+    app.state.rate_limiter = RateLimiter.from_config(cfg.limits, time.monotonic)
     plans_routes.install_plan_errors(app)  # planning refusals: reason code + details
     app.include_router(plans_routes.router, prefix="/api")
     app.include_router(session_routes.router, prefix="/api")  # login, logout, tickets
@@ -135,6 +161,7 @@ def create_app(
     app.include_router(viz_proxy.router)
 
     app.include_router(ws_teleop.router)  # /ws/teleop, /api/console/config (operator page)
+    document_errors(app)  # every route's error codes with the one error body, in OpenAPI
 
     @app.get("/", response_class=FileResponse, include_in_schema=False)
     def index() -> FileResponse:
@@ -148,7 +175,8 @@ def create_app(
     @app.websocket("/ws/state")
     async def ws_state(ws: WebSocket) -> None:
         """State out at teleop.state_rate_hz (30 Hz) to any operator or supervisor (api/gate.py
-        checked who)."""
+        checked who): every message is a ``RigState`` (GET /api/state/schema), the same model
+        as GET /api/state."""
         if principal_of(ws.scope) is None:
             await ws.close(code=4401, reason="a valid token is required")
             return

@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from rigconsole.limits_config import LimitsConfig
 from rigconsole.operator_config import GamepadConfig, SessionConfig, TeleopConfig
 from rigconsole.scan_params import ScanConfig
 
@@ -30,6 +31,7 @@ DEFAULT_FILES = (
     "gamepad.toml",
     "scan.toml",
     "sessions.toml",
+    "limits.toml",
 )
 
 Vec3 = tuple[float, float, float]
@@ -311,6 +313,12 @@ class SimConfig(_Frozen):
 
 class StorageConfig(_Frozen):
     db_path: str = "rigconsole.db"
+    # event log retention (storage/retention.py), at start-up and every events_prune_period_s:
+    # events older than this go (90 days) ...
+    events_max_age_s: Annotated[float, Field(ge=3600, le=10 * 365 * 86400)] = 90 * 86400
+    # ... and beyond the newest this many the oldest go (a busy day logs tens of thousands)
+    events_max_rows: Annotated[int, Field(ge=1000, le=100_000_000)] = 1_000_000
+    events_prune_period_s: Annotated[float, Field(ge=1, le=86400)] = 3600
 
 
 VideoPreset = Literal["640x480", "800x600", "1280x720"]
@@ -400,6 +408,7 @@ class ConsoleConfig(_Frozen):
     scan: ScanConfig = ScanConfig()  # config/scan.toml
     gamepad: GamepadConfig  # config/gamepad.toml
     sessions: SessionConfig = SessionConfig()  # config/sessions.toml
+    limits: LimitsConfig = LimitsConfig()  # config/limits.toml
 
     @model_validator(mode="after")
     def _guard_off_only_in_simulation(self) -> ConsoleConfig:

@@ -14,10 +14,10 @@ from rigconsole.api.state_hub import StateHub, TooManyClients
 def test_every_client_gets_the_same_frame_built_and_encoded_once() -> None:
     builds = 0
 
-    def build() -> dict[str, int]:
+    def build() -> str:
         nonlocal builds
         builds += 1
-        return {"frame": builds}
+        return json.dumps({"frame": builds})
 
     async def main() -> list[list[str]]:
         hub = StateHub(build, rate_hz=200.0)
@@ -44,7 +44,7 @@ def test_every_client_gets_the_same_frame_built_and_encoded_once() -> None:
 
 
 def test_connections_past_the_cap_are_refused_and_leaving_frees_a_place() -> None:
-    hub = StateHub(dict, rate_hz=30.0)
+    hub = StateHub(lambda: "{}", rate_hz=30.0)
     hub.admit("state", 2)
     hub.admit("state", 2)
     with pytest.raises(TooManyClients):
@@ -59,10 +59,10 @@ def test_connections_past_the_cap_are_refused_and_leaving_frees_a_place() -> Non
 def test_a_client_arriving_after_a_pause_gets_a_fresh_frame_not_the_last_one() -> None:
     builds = 0
 
-    def build() -> dict[str, int]:
+    def build() -> str:
         nonlocal builds
         builds += 1
-        return {"frame": builds}
+        return json.dumps({"frame": builds})
 
     async def main() -> tuple[str, str]:
         hub = StateHub(build, rate_hz=200.0)

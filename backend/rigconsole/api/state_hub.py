@@ -10,10 +10,8 @@ state builds and N encodings. Connection counts per kind are capped here too.
 from __future__ import annotations
 
 import asyncio
-import json
 import logging
 from collections.abc import Callable
-from typing import Any
 
 log = logging.getLogger(__name__)
 
@@ -23,7 +21,9 @@ class TooManyClients(Exception):
 
 
 class StateHub:
-    def __init__(self, build: Callable[[], dict[str, Any]], rate_hz: float) -> None:
+    def __init__(self, build: Callable[[], str], rate_hz: float) -> None:
+        """``build`` returns one state frame as JSON text (the console: the RigState model's
+        JSON, api/state_schema.py)."""
         self._build = build
         self.period_s = 1.0 / rate_hz
         self._frame: tuple[int, str] = (0, "null")
@@ -84,8 +84,7 @@ class StateHub:
         idle_frames = 0
         while idle_frames < 10:  # stop when nobody has listened for a while
             try:
-                state = await asyncio.to_thread(self._build)
-                text = json.dumps(state, separators=(",", ":"))
+                text = await asyncio.to_thread(self._build)
             except Exception:  # one bad frame must not end the stream
                 log.exception("state frame skipped")
                 text = ""

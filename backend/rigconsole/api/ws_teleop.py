@@ -21,6 +21,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from rigconsole.api.auth import Role
 from rigconsole.api.deps import ReaderDep, RigDep
 from rigconsole.api.gate import principal_of
+from rigconsole.api.responses import ConsoleConfigOut, TeleopSchema
 from rigconsole.api.state_hub import StateHub, TooManyClients
 from rigconsole.api.teleop import TeleopSession
 from rigconsole.api.teleop_schema import PROTOCOL_VERSION, error, json_schema, out
@@ -32,7 +33,7 @@ log = logging.getLogger(__name__)
 router = APIRouter()
 
 
-@router.get("/api/console/config", tags=["console"])
+@router.get("/api/console/config", tags=["console"], response_model=ConsoleConfigOut)
 def console_config(rig: RigDep, role: ReaderDep) -> dict[str, Any]:
     """What the operator page needs: the site's gamepad mapping (config/gamepad.toml), the
     teleop timing, speed levels and PTU limits, and the caller's role."""
@@ -50,7 +51,7 @@ def console_config(rig: RigDep, role: ReaderDep) -> dict[str, Any]:
     }
 
 
-@router.get("/api/teleop/schema", tags=["console"])
+@router.get("/api/teleop/schema", tags=["console"], response_model=TeleopSchema)
 def teleop_schema(_role: ReaderDep) -> dict[str, Any]:
     """JSON Schema of the messages a client sends on /ws/teleop."""
     return json_schema()

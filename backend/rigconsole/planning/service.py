@@ -76,8 +76,15 @@ class PlanService:
         self._watcher = threading.Thread(target=self._watch, name="plan-watcher", daemon=True)
 
     def start(self) -> None:
-        """Compile the planner's kernels on its worker (never in the control core) and wait:
-        the console serves only once planning is warm too."""
+        """Log every plan a crash interrupted; compile the planner's kernels on its worker
+        (never in the control core) and wait: the console serves only once planning is warm."""
+        for plan_id in self.store.interrupted:
+            self.rig.events.record(
+                "plan_interrupted",
+                f"plan {plan_id} was interrupted (the console stopped while it ran): aborted",
+                data={"id": plan_id},
+            )
+        self.store.interrupted = []
         self._worker.submit(self._warmup).result(timeout=600)
         self._watcher.start()
 
