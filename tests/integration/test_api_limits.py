@@ -45,8 +45,9 @@ def test_a_body_over_the_limit_is_413_with_the_error_body(client: TestClient) ->
 
 
 def test_an_oversized_body_without_a_token_is_refused_unread(client: TestClient) -> None:
+    # credentials come first (api/gate.py): no token is 401, before the body is read
     r = client.post("/api/robot/jog", content=b"x" * 9000)
-    assert r.status_code == 413
+    assert r.status_code == 401
 
 
 def test_a_chunked_body_over_the_limit_is_413(client: TestClient) -> None:

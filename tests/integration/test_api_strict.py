@@ -150,7 +150,7 @@ def test_teleop_integers_for_floats_are_accepted() -> None:
         ("get", "/api/plans/999", OP, 404, "not_found"),
         ("get", "/api/nowhere", OP, 404, "not_found"),
         ("delete", "/api/state", OP, 405, "method_not_allowed"),
-        ("post", "/api/robot/home", OP, 409, "conflict"),
+        ("post", "/api/robot/home", OP, 409, "not_initialized"),
     ],
 )
 def test_every_error_status_has_error_and_detail(

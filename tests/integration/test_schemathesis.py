@@ -28,6 +28,9 @@ SEED = 20261216
 # knows to be out of range (joint limits, reach, the PTU's limits: 422), rate limits (429),
 # a device fault or video off (503)
 POSITIVE_OK = ["2xx", "401", "403", "404", "409", "422", "429", "503"]
+# schemathesis's default rejections, and 413: too large is a refusal too (api/limits.py)
+NEGATIVE_REFUSED = ["400", "401", "403", "404", "405", "406", "409", "413", "415", "422", "428",
+                    "429", "5xx"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +73,11 @@ def api_schema(live: str) -> Any:
                 "deterministic": True,
                 "with-security-parameters": False,
             },
-            "checks": {"positive_data_acceptance": {"expected-statuses": POSITIVE_OK}},
+            "checks": {
+                "positive_data_acceptance": {"expected-statuses": POSITIVE_OK},
+                # a body over the size limit is refused unread with 413 (config/limits.toml)
+                "negative_data_rejection": {"expected-statuses": NEGATIVE_REFUSED},
+            },
         }
     )
     return schemathesis.openapi.from_url(f"{live}/openapi.json", config=config)
