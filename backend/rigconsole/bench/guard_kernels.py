@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rigconsole.collision import CapsuleModel, CollisionWorld, warmup
-from rigconsole.collision.clearance import _clearance
+from rigconsole.collision.kernels import _clearance
 from rigconsole.config import ArmConfig, load_config
 from rigconsole.kinematics import ArmKinematics
 
@@ -88,7 +88,7 @@ def _time_compiled(world: CollisionWorld, p0: F64, p1: F64, model: CapsuleModel)
     argument checks and building the ClearanceResult."""
     grid = world.grid
     out, scratch = np.empty(model.n_capsules + 3), grid._scratch()
-    args = (grid.points_m, grid.fnodes, grid.inodes)
+    args = (grid.packed_m, grid.fnodes, grid.inodes)
     radius, mask = model.radius_m, model.world_mask
     times: list[int] = []
     for i in range(len(p0)):

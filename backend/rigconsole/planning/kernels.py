@@ -15,7 +15,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from rigconsole.collision.clearance import _clear_batch as _world_clear_batch
+from rigconsole.collision.kernels import _clear_batch as _world_clear_batch
+from rigconsole.collision.scene import scene_clear_one as _scene_clear
 from rigconsole.collision.self_fast import seg_seg as _seg_seg
 
 F64 = NDArray[np.float64]
@@ -164,14 +165,15 @@ EDGE_COARSE = 1  # samples 0, n, then n/2, n/4, 3n/4, ... (van der Corput): any 
 
 
 def _edge_state_ok_py(
-    qa: F64, qb: F64, k: int, n: int, qmin: F64, qmax: F64, a: F64, ca: F64, sa: F64, d: F64,
+    qa: F64, qb: F64, t: float, qmin: F64, qmax: F64, a: F64, ca: F64, sa: F64, d: F64,
     link: I64, p0l: F64, p1l: F64, radius: F64, mask: Bools, pairs: I64, world_margin: float,
-    self_margin: float, pts: F64, fn: F64, ino: I64, scratch: F64, floor_z: float, qbuf: F64,
-    frames: F64, p0: F64, p1: F64, ok: Bools, mid: F64, half: F64,
+    self_margin: float, pts: F64, fn: F64, ino: I64, scratch: F64, floor_z: float, scp: F64,
+    qbuf: F64, frames: F64, p0: F64, p1: F64, ok: Bools, mid: F64, half: F64,
 ) -> bool:  # fmt: skip
-    """Sample k of n along qa -> qb (exactly ``qa + (qb - qa) * (k / n)``, as edge_samples
-    computes it) is inside the limits, clear of the world and of itself (StateChecker.valid)."""
-    t = k / n
+    """Sample t = k / n along qa -> qb (exactly ``qa + (qb - qa) * (k / n)``, as edge_samples
+    computes it) is inside the limits, clear of the world, the static scene and of itself
+    (StateChecker.valid). (At most 30 arguments: more, and CPython passes them as *args, which
+    numba cannot inline.)"""
     inside = True
     for j in range(5):
         v = qa[j] + (qb[j] - qa[j]) * t
@@ -184,6 +186,8 @@ def _edge_state_ok_py(
     _world_clear_batch(pts, fn, ino, p0, p1, radius, mask, ok, scratch, world_margin, floor_z)
     if not ok[0]:
         return False
+    if scp.shape[0] and not _scene_clear(scp, p0[0], p1[0], radius, mask, world_margin):
+        return False  # the static scene (collision/scene.py), exact
     clear: bool = _self_clear_one(p0, p1, radius, pairs, self_margin, mid, half)
     return clear
 
@@ -191,8 +195,8 @@ def _edge_state_ok_py(
 def _edge_py(
     qa: F64, qb: F64, n: int, mode: int, qmin: F64, qmax: F64, a: F64, ca: F64, sa: F64, d: F64,
     link: I64, p0l: F64, p1l: F64, radius: F64, mask: Bools, pairs: I64, world_margin: float,
-    self_margin: float, pts: F64, fn: F64, ino: I64, scratch: F64, floor_z: float, qbuf: F64,
-    frames: F64, p0: F64, p1: F64, ok: Bools, mid: F64, half: F64,
+    self_margin: float, pts: F64, fn: F64, ino: I64, scratch: F64, floor_z: float, scp: F64,
+    qbuf: F64, frames: F64, p0: F64, p1: F64, ok: Bools, mid: F64, half: F64,
 ) -> tuple[int, int]:  # fmt: skip
     """Check the n + 1 samples of qa -> qb, stopping at the first invalid one found.
 
@@ -205,16 +209,17 @@ def _edge_py(
     if mode == EDGE_FORWARD:
         for k in range(n + 1):
             checked += 1
-            if not _edge_state_ok(qa, qb, k, n, qmin, qmax, a, ca, sa, d, link, p0l, p1l, radius,
+            if not _edge_state_ok(qa, qb, k / n, qmin, qmax, a, ca, sa, d, link, p0l, p1l, radius,
                                   mask, pairs, world_margin, self_margin, pts, fn, ino, scratch,
-                                  floor_z, qbuf, frames, p0, p1, ok, mid, half):  # fmt: skip
+                                  floor_z, scp, qbuf, frames, p0, p1, ok, mid,
+                                  half):  # fmt: skip
                 return k, checked
         return n + 1, checked
     for k in (0, n):
         checked += 1
-        if not _edge_state_ok(qa, qb, k, n, qmin, qmax, a, ca, sa, d, link, p0l, p1l, radius,
+        if not _edge_state_ok(qa, qb, k / n, qmin, qmax, a, ca, sa, d, link, p0l, p1l, radius,
                               mask, pairs, world_margin, self_margin, pts, fn, ino, scratch,
-                              floor_z, qbuf, frames, p0, p1, ok, mid, half):  # fmt: skip
+                              floor_z, scp, qbuf, frames, p0, p1, ok, mid, half):  # fmt: skip
             return k, checked
     step = 1
     while step * 2 < n:
@@ -222,10 +227,10 @@ def _edge_py(
     while step >= 1:  # the odd multiples of step below n: every 0 < k < n exactly once
         for k in range(step, n, 2 * step):
             checked += 1
-            if not _edge_state_ok(qa, qb, k, n, qmin, qmax, a, ca, sa, d, link, p0l, p1l,
+            if not _edge_state_ok(qa, qb, k / n, qmin, qmax, a, ca, sa, d, link, p0l, p1l,
                                   radius, mask, pairs, world_margin, self_margin, pts, fn,
-                                  ino, scratch, floor_z, qbuf, frames, p0, p1, ok, mid,
-                                  half):  # fmt: skip
+                                  ino, scratch, floor_z, scp, qbuf, frames, p0, p1,
+                                  ok, mid, half):  # fmt: skip
                 return k, checked
         step //= 2
     return n + 1, checked
