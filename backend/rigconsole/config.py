@@ -227,6 +227,22 @@ class ServoConfig(_Frozen):
         return self
 
 
+class Primitive(_Frozen):
+    """An analytic primitive of the simulated world."""
+
+    kind: Literal["plane", "box", "cylinder", "sphere"]
+    name: str
+    # plane: point and normal; box: centre, half extents (axis aligned), yaw about z;
+    # cylinder: centre of the axis, axis (unit), radius, half length; sphere: centre, radius
+    centre_m: Vec3 = (0.0, 0.0, 0.0)
+    normal: Vec3 = (0.0, 0.0, 1.0)
+    half_extents_m: Vec3 = (0.1, 0.1, 0.1)
+    yaw_rad: float = 0.0
+    axis: Vec3 = (0.0, 0.0, 1.0)
+    radius_m: float = 0.05
+    half_length_m: float = 0.5
+
+
 class GuardConfig(_Frozen):
     """The collision guard. See control/guard.py for how the numbers combine."""
 
@@ -251,8 +267,29 @@ class GuardConfig(_Frozen):
     self_margin_m: Annotated[float, Field(ge=0.002, le=0.1)] = 0.01
     # the floor plane the arm stands on, in the base frame (always an obstacle)
     floor_z_m: float | None = 0.0
-    # with no scanned map, motion is capped at this fraction of full speed
-    no_map_speed_fraction: Annotated[float, Field(gt=0, le=1)] = 0.25
+    # with no scanned map, the motion still allowed (a retreat from the known geometry, an
+    # acknowledged unmapped move, the start-up path to a safe pose) is capped at this fraction
+    no_map_speed_fraction: Annotated[float, Field(gt=0, le=0.5)] = 0.25
+    # the explicit, held operator acknowledgement of motion with no map, and when it lapses
+    unmapped_timeout_s: Annotated[float, Field(gt=0, le=600)] = 30.0
+    # named poses reached without a map along their joint-space line (checked against the
+    # known geometry): the start-up path home -> scan position -> main scan
+    safe_without_map_poses: list[str] = ["scan"]
+    # a step counts as on that line within this joint-space distance of it
+    unmapped_line_tolerance_rad: Annotated[float, Field(gt=0, le=0.1)] = 0.01
+    # known geometry (the rig's own structure, anything known from drawings): exact primitives
+    # guarded from start-up, map or no map (the simulated obstacles are not declared here:
+    # they must be found by scanning)
+    scene: list[Primitive] = []
+    # the map's uncertainty (control/guard.py): the local sampling gap is measured per point
+    # from its neighbours within this radius; a point with none gets this value
+    map_max_gap_m: Annotated[float, Field(gt=0.005, le=1.0)] = 0.25
+    # the range sensor's output noise, 1 sigma (simulation: sim.range_noise_v; a real rig:
+    # the calibration's residual), how many sigmas the margin covers, and the beam's half
+    # angle (a reading may come from anywhere across the beam)
+    range_noise_v: Annotated[float, Field(ge=0, le=0.5)] = 0.01
+    range_sigmas: Annotated[float, Field(ge=0, le=10)] = 3.0
+    beam_half_angle_rad: Annotated[float, Field(ge=0, le=0.2)] = 0.02
     # override: capped speed fraction, clearance it still keeps, and its timeout
     override_speed_fraction: Annotated[float, Field(gt=0, le=0.5)] = 0.1
     override_min_clearance_m: Annotated[float, Field(ge=0, le=0.1)] = 0.0
@@ -269,22 +306,6 @@ class GuardConfig(_Frozen):
         if self.override_min_clearance_m > self.base_margin_m:
             raise ValueError("override_min_clearance_m must not exceed base_margin_m")
         return self
-
-
-class Primitive(_Frozen):
-    """An analytic primitive of the simulated world."""
-
-    kind: Literal["plane", "box", "cylinder", "sphere"]
-    name: str
-    # plane: point and normal; box: centre, half extents (axis aligned), yaw about z;
-    # cylinder: centre of the axis, axis (unit), radius, half length; sphere: centre, radius
-    centre_m: Vec3 = (0.0, 0.0, 0.0)
-    normal: Vec3 = (0.0, 0.0, 1.0)
-    half_extents_m: Vec3 = (0.1, 0.1, 0.1)
-    yaw_rad: float = 0.0
-    axis: Vec3 = (0.0, 0.0, 1.0)
-    radius_m: float = 0.05
-    half_length_m: float = 0.5
 
 
 class WorldConfig(_Frozen):

@@ -15,6 +15,7 @@ import numpy as np
 
 from rigconsole.clock import Clock
 from rigconsole.collision import CapsuleModel, WorldHolder, WorldSettings
+from rigconsole.collision.scene import StaticScene
 from rigconsole.config import ConsoleConfig
 from rigconsole.control.commands import Mode, ServoStatus
 from rigconsole.control.guard import CollisionGuard
@@ -57,7 +58,10 @@ class RigService:
         self.kin = ArmKinematics(cfg.arm)
         self.capsules = CapsuleModel(cfg.arm, self.kin)
         g = cfg.guard
-        self.world = WorldHolder(WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m))
+        scene = StaticScene.from_primitives(g.scene)  # known geometry, guarded from start-up
+        self.world = WorldHolder(
+            WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m, scene=scene)
+        )
         self.guard = CollisionGuard(g, self.capsules, self.world, clock)
         self.guard.add_listener(lambda kind, msg, data: events.post(kind, msg, data=data))
         # one operator connection commands at a time (control/lease.py; /ws/teleop)
@@ -271,6 +275,12 @@ class RigService:
         if active:
             self._require_ready()
         self.guard.set_override(active, by=role)
+
+    def set_unmapped(self, active: bool, role: str) -> None:
+        """The held acknowledgement of motion without a scanned map (control/guard.py)."""
+        if active:
+            self._require_ready()
+        self.guard.set_unmapped(active, by=role)
 
     def stop(self, role: str) -> None:
         self.loop.command_stop(source="api")

@@ -9,11 +9,13 @@ import numpy as np
 
 from rigconsole.clock import ManualClock
 from rigconsole.collision import CapsuleModel, CollisionWorld, WorldHolder
+from rigconsole.collision.scene import StaticScene
 from rigconsole.config import ConsoleConfig, GuardConfig, load_config
 from rigconsole.control.commands import Mode
 from rigconsole.control.guard import CollisionGuard
 from rigconsole.control.loop import ServoLoop
 from rigconsole.kinematics import ArmKinematics
+from rigconsole.mapping.uncertainty import map_inflation_m
 from rigconsole.sim.arm import SimArm
 
 CFG = load_config()
@@ -62,7 +64,12 @@ def make_guarded(
     q0: np.ndarray | None = None,
     guard_cfg: GuardConfig | None = None,
     speed_level: int = 4,
+    inflation_m: np.ndarray | None = None,
+    scene: StaticScene | None = None,
 ) -> Guarded:
+    """A guarded loop at q0 (the scan pose). The map's points get their uncertainty as the
+    product computes it (mapping/uncertainty.py: the sampling gap) unless ``inflation_m``
+    says otherwise."""
     cfg = CFG
     gcfg = guard_cfg or cfg.guard
     clock = ManualClock()
@@ -74,8 +81,11 @@ def make_guarded(
     arm.place(start)
     capsules = CapsuleModel(cfg.arm, kin)
     pts = np.zeros((0, 3)) if points_m is None else points_m
+    infl = map_inflation_m(pts, gcfg) if inflation_m is None else inflation_m
     holder = WorldHolder(
-        world=CollisionWorld.build(pts, floor_z_m=gcfg.floor_z_m, horizon_m=gcfg.horizon_m)
+        world=CollisionWorld.build(
+            pts, floor_z_m=gcfg.floor_z_m, horizon_m=gcfg.horizon_m, inflation_m=infl, scene=scene
+        )
     )
     guard = CollisionGuard(gcfg, capsules, holder, clock)
     events: list[tuple[str, str, dict[str, object]]] = []

@@ -106,12 +106,16 @@ def test_override_lets_the_arm_into_the_margin_slowly_shows_and_expires() -> Non
     assert any(k == "override_expired" for k, _, _ in g.events)
 
 
-def test_without_a_map_motion_is_capped_and_reported() -> None:
+def test_without_a_map_motion_waits_for_the_acknowledgement_then_is_capped() -> None:
     g = make_guarded(None)
+    g.jog(Mode.JOINT, (1, 0, 0, 0, 0), 40)
+    assert float(np.max(np.abs(g.loop.snapshot().setpoint_qd_rad_s))) == 0.0
+    g.guard.set_unmapped(True, by="operator")
     g.jog(Mode.JOINT, (1, 0, 0, 0, 0), 80)
     frac = abs(g.loop.snapshot().setpoint_qd_rad_s[0]) / g.loop.params.v_max_rad_s[0]
     assert frac == pytest.approx(CFG.guard.no_map_speed_fraction, rel=1e-6)
-    assert g.guard.report().no_map  # type: ignore[union-attr]
+    report = g.guard.report()
+    assert report is not None and report.no_map and report.status is GuardStatus.NO_MAP
 
 
 def test_a_large_step_through_a_thin_obstacle_is_caught_by_the_swept_check() -> None:

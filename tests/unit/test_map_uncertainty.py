@@ -82,7 +82,8 @@ def test_sampling_gap_equals_the_brute_force_reference() -> None:
         _lattice_wall(0.01, rows_every=10),
         wall + rng.normal(0, 0.002, wall.shape),
     ):
-        pts = pts[:1500]
+        # off the exact lattice: a direction exactly on a sector boundary may round either way
+        pts = pts[:1500] + rng.normal(0.0, 1e-5, pts[:1500].shape)
         np.testing.assert_allclose(sampling_gap_m(pts, 0.2), sampling_gap_brute(pts, 0.2))
 
 

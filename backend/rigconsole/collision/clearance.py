@@ -67,6 +67,8 @@ class ClearanceResult:
     capsule_index: capsule with the minimum, -1 if nothing lies within the horizon.
     point_m: (3,) the closest obstacle point (for the floor: the foot point below the lower
         end of the capsule axis), None with ``capsule_index == -1``.
+    point_index: the closest map point's index in cell order (its inflation is
+        ``VoxelGrid.inflation_m[point_index]``), -1 when the closest thing is not a point.
     per_capsule_m: (C,) each capsule's clearance, capped the same way; +inf outside ``mask``.
     obstacle: what the closest thing is.
     """
@@ -78,6 +80,7 @@ class ClearanceResult:
     obstacle: Obstacle
     beyond_horizon: bool
     horizon_m: float
+    point_index: int = -1  # the closest map point's index in cell order (-1: not a point)
 
 
 def _result(
@@ -90,7 +93,8 @@ def _result(
         beyond = math.isfinite(horizon_m)
         return ClearanceResult(clear, -1, None, per, "none", beyond, horizon_m)
     obstacle: Obstacle = "floor" if kind == _FLOOR else "point"
-    return ClearanceResult(best_c, cap, point, per, obstacle, False, horizon_m)
+    index = kind if kind >= 0 else -1
+    return ClearanceResult(best_c, cap, point, per, obstacle, False, horizon_m, index)
 
 
 def _check_capsules(

@@ -4,9 +4,16 @@ A map is a sample of the surfaces: between the points the surface is closer to t
 the nearest point. For each point p_i, ``sampling_gap_m`` looks at its neighbours within
 ``max_gap_m`` in 26 direction bins (the sign pattern of the unit direction, each component
 counted as 0 within ±sin 22.5° — the faces, edges and corners of a cube: bins about 45° across)
-and takes, over the bins that hold any neighbour, the largest of the nearest distances:
+and takes, over the bins that hold any neighbour and point along the surface, the largest of
+the nearest distances:
 
-    gap_i = max over non-empty bins b of  min { |p_j - p_i| : p_j in bin b, |p_j - p_i| <= max }
+    gap_i = max over non-empty tangent bins b of  min { |p_j - p_i| : p_j in b, |p_j - p_i| <= max }
+
+Where the ``_K_NORMAL`` nearest neighbours span a plane (principal axes), the bins are 6
+sectors of 60° in that tangent plane (so a square raster's 8 neighbours always put one in
+each: gap_i <= sqrt(h^2 + v^2)), and neighbours more than 45° off it are left out (the
+back of a thin wall, another surface across free space: not a gap in this one). Where they
+lie on a line (a lone scan row) there is no plane, and the 26 direction bins count.
 
 On a raster with spacing h along rows and v between rows this is the diagonal neighbour's
 distance sqrt(h^2 + v^2) (rows thinned to every k-th: about k v; random thinning: the local hole
@@ -33,6 +40,10 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
 _BIN_SIN = math.sin(math.radians(22.5))
+_K_NORMAL = 12  # neighbours that fix the local tangent plane
+_PLANE_RATIO = 0.05  # ... if they span a plane: middle eigenvalue >= this x the largest
+_OFF_PLANE_COS = math.cos(math.radians(45.0))  # farther off the plane: not a gap in it
+_SECTORS = 6  # ... and on it, the neighbours compete in 60-degree sectors
 
 
 def _bin_py(dx: float, dy: float, dz: float, inv_d: float) -> int:
@@ -67,9 +78,13 @@ def _gaps_py(pts: F64, max_gap: float, out: F64) -> None:
     skey = key[order]
     near = np.empty(27)
     m2 = max_gap * max_gap
+    best_d = np.empty(_K_NORMAL)
+    best_j = np.empty(_K_NORMAL, np.int64)
     for i in range(n):
         for b in range(27):
             near[b] = math.inf
+        for k in range(_K_NORMAL):
+            best_d[k], best_j[k] = math.inf, -1
         ix, iy, iz = cell[i, 0], cell[i, 1], cell[i, 2]
         for cz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
             for cy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
@@ -84,8 +99,29 @@ def _gaps_py(pts: F64, max_gap: float, out: F64) -> None:
                         d2 = dx * dx + dy * dy + dz * dz
                         if d2 > m2 or d2 <= 0.0:
                             continue
+                        _keep_nearest(best_d, best_j, d2, j)
+        t, plane = _frame(pts, i, best_d, best_j)
+        for cz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
+            for cy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
+                for cx in range(max(ix - 1, 0), min(ix + 2, dims[0])):
+                    c = cx + dims[0] * (cy + dims[1] * cz)
+                    s = np.searchsorted(skey, c)
+                    while s < n and skey[s] == c:
+                        j = order[s]
+                        s += 1
+                        dx, dy = pts[j, 0] - pts[i, 0], pts[j, 1] - pts[i, 1]
+                        dz = pts[j, 2] - pts[i, 2]
+                        d2 = dx * dx + dy * dy + dz * dz
+                        if d2 > m2 or d2 <= 0.0:
+                            continue
                         d = math.sqrt(d2)
-                        b = _bin(dx, dy, dz, 1.0 / d)
+                        if not plane:
+                            b = _bin(dx, dy, dz, 1.0 / d)
+                        elif abs(dx * t[0, 0] + dy * t[1, 0] + dz * t[2, 0]) > _OFF_PLANE_COS * d:
+                            continue
+                        else:
+                            b = _sector(dx * t[0, 1] + dy * t[1, 1] + dz * t[2, 1],
+                                        dx * t[0, 2] + dy * t[1, 2] + dz * t[2, 2])  # fmt: skip
                         near[b] = min(near[b], d)
         gap = 0.0
         for b in range(27):
@@ -94,7 +130,54 @@ def _gaps_py(pts: F64, max_gap: float, out: F64) -> None:
         out[i] = gap if gap > 0.0 else max_gap
 
 
+def _keep_nearest_py(best_d: F64, best_j: I64, d2: float, j: int) -> None:
+    """Insert (d2, j) into the ascending list of the nearest so far (ties: lower index)."""
+    k = best_d.shape[0] - 1
+    if d2 > best_d[k] or (d2 == best_d[k] and j >= best_j[k] >= 0):
+        return
+    while k > 0 and (d2 < best_d[k - 1] or (d2 == best_d[k - 1] and j < best_j[k - 1])):
+        best_d[k], best_j[k] = best_d[k - 1], best_j[k - 1]
+        k -= 1
+    best_d[k], best_j[k] = d2, j
+
+
+def _frame_py(pts: F64, i: int, best_d: F64, best_j: I64) -> tuple[F64, bool]:
+    """The principal axes (columns, least first: the normal, then the tangent plane's) of p_i
+    and its nearest neighbours, and whether they span a plane (the middle eigenvalue at least
+    ``_PLANE_RATIO`` of the largest)."""
+    cov = np.zeros((3, 3))
+    mean = np.zeros(3)
+    m = 1
+    for k in range(3):
+        mean[k] = pts[i, k]
+    for q in range(best_j.shape[0]):
+        if best_j[q] >= 0:
+            m += 1
+            for k in range(3):
+                mean[k] += pts[best_j[q], k]
+    for k in range(3):
+        mean[k] /= m
+    for q in range(-1, best_j.shape[0]):
+        j = i if q < 0 else best_j[q]
+        if j < 0:
+            continue
+        for a in range(3):
+            for b in range(3):
+                cov[a, b] += (pts[j, a] - mean[a]) * (pts[j, b] - mean[b])
+    w, v = np.linalg.eigh(cov)
+    return v, m >= 4 and w[2] > 0.0 and w[1] >= _PLANE_RATIO * w[2]
+
+
+def _sector_py(u: float, v: float) -> int:
+    """Which of ``_SECTORS`` equal angular sectors of the tangent plane (u, v) points into."""
+    a = math.atan2(v, u) + math.pi
+    return min(int(a / (2.0 * math.pi) * _SECTORS), _SECTORS - 1)
+
+
 _bin = _jit(_bin_py)
+_keep_nearest = _jit(_keep_nearest_py)
+_frame = _jit(_frame_py)
+_sector = _jit(_sector_py)
 _gaps = _jit(_gaps_py)
 
 
@@ -119,10 +202,28 @@ def sampling_gap_brute(points_m: F64, max_gap_m: float) -> F64:
         if not np.any(keep):
             out[i] = max_gap_m
             continue
+        near_j = np.flatnonzero(keep)
+        near_j = near_j[np.lexsort((near_j, d[near_j] ** 2))][:_K_NORMAL]
         u = off[keep] / d[keep, None]
-        comp = np.where(u < -_BIN_SIN, 0, np.where(u > _BIN_SIN, 2, 1))
-        bins = comp[:, 0] * 9 + comp[:, 1] * 3 + comp[:, 2]
+        if len(near_j) >= 3:
+            nb = np.vstack([pts[i], pts[near_j]])
+            w, v = np.linalg.eigh((nb - nb.mean(axis=0)).T @ (nb - nb.mean(axis=0)))
+            plane = bool(w[1] >= _PLANE_RATIO * w[2] and w[2] > 0.0)
+        else:
+            plane = False
+        dk = d[keep]
+        if plane:
+            along = np.abs(u @ v[:, 0]) <= _OFF_PLANE_COS
+            u, dk = u[along], dk[along]
+            ang = np.arctan2(u @ v[:, 2], u @ v[:, 1]) + np.pi
+            bins = np.minimum((ang / (2 * np.pi) * _SECTORS).astype(np.int64), _SECTORS - 1)
+        else:
+            comp = np.where(u < -_BIN_SIN, 0, np.where(u > _BIN_SIN, 2, 1))
+            bins = comp[:, 0] * 9 + comp[:, 1] * 3 + comp[:, 2]
+        if len(dk) == 0:
+            out[i] = max_gap_m
+            continue
         nearest = np.full(27, np.inf)
-        np.minimum.at(nearest, bins, d[keep])
+        np.minimum.at(nearest, bins, dk)
         out[i] = float(np.max(nearest[np.isfinite(nearest)]))
     return out

@@ -350,6 +350,7 @@ def combine_results(
             grid.obstacle,
             grid.beyond_horizon,
             grid.horizon_m,
+            grid.point_index,
         )
     if math.isfinite(horizon_m) and scene.clearance_m >= horizon_m:
         return grid

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rigconsole.collision.clearance import Bools, ClearanceResult, VoxelGrid, clearance_brute
+from rigconsole.collision.gaps import sampling_gap_m
 from rigconsole.collision.grid_build import build_grid
 from rigconsole.collision.scene import StaticScene, combine_results
 
@@ -186,6 +187,7 @@ def warmup() -> float:
     world.clearance(p0, p1, radius, horizon_m=math.inf)
     world.clear_batch(p0[None], p1[None], radius, 0.01)
     StaticScene.warmup()
+    sampling_gap_m(rng.uniform(-1, 1, (20, 3)), 0.5)
     return time.perf_counter() - t0
 
 

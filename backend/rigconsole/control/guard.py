@@ -37,15 +37,45 @@ The decision, with c_path the smallest clearance along step + braking path:
 The direction matters by construction: moving tangentially keeps c_path near the current
 clearance and is not stopped; moving in stops early in proportion to the speed. Self-collision
 (the gripper against the base, the PTU head, the upper arm) enters c_path the same way.
+
+What the clearance is measured against. The known geometry — the floor and the static scene
+from config (collision/scene.py, exact analytic primitives) — is in every world, map or no map.
+The scanned map is a *sample* of the surfaces: between the points, and across the sensor's
+beam, the surface is closer than the nearest point. So each map point p_i carries its
+uncertainty u_i, and its clearance to a capsule (axis S, radius r) is
+
+    c_i = |p_i - S| - r - u_i,    u_i = g_i + k * sigma_i + rho_i * tan(beam_half_angle)
+
+with g_i the local sampling gap (collision/gaps.py: the largest nearest-neighbour distance
+over the direction bins around p_i, measured at map build time: a sparse or thinned map has
+larger g_i), sigma_i the range sensor's 1-sigma distance error at p_i's range rho_i (the
+output noise ``range_noise_v`` through the calibration curve's slope), k = ``range_sigmas``
+(mapping/uncertainty.py). Every sample of the path must keep ``required_m`` from every c_i,
+the floor and the scene; the override lowers ``required_m`` to ``override_min_clearance_m +
+sweep_resolution_m / 2`` but never removes u_i, so under override the true clearance stays
+>= 0 wherever the map samples the surface at its gap g_i. ``GET /api/guard`` reports u_i of
+the closest point as ``uncertainty_m``.
+
+No map. With no scanned map (``world.n_points == 0``) the status is ``no_map``, never
+``clear``: nothing is known about the space around the arm beyond the known geometry, so a
+step is accepted only (at ``no_map_speed_fraction``, and under the checks above against the
+known geometry) if
+
+- the operator holds the unmapped acknowledgement (``set_unmapped``: explicit, logged,
+  lapsing after ``unmapped_timeout_s``), or
+- it lies on the start-up line to a safe pose (``set_unmapped_line``: a named pose in
+  ``safe_without_map_poses`` reached along its joint-space line, planning/planner.py), or
+- it is a retreat from the known geometry: inside its slow-down band (c_now < required +
+  slow_down), the whole path gains clearance (as "moving away" above).
+
+Anything else brakes and holds.
 """
 
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from enum import StrEnum
 
 import numpy as np
 
@@ -53,70 +83,19 @@ from rigconsole.clock import Clock
 from rigconsole.collision import CapsuleModel, CollisionWorld, WorldHolder
 from rigconsole.collision.self_fast import self_clearance_batch
 from rigconsole.config import GuardConfig
+from rigconsole.control.guard_types import (
+    GuardEvent,
+    GuardReport,
+    GuardStatus,
+    HeldSwitch,
+    PathCheck,
+    UnmappedLine,
+)
 from rigconsole.control.servo import ServoParams, ServoState, propose
 from rigconsole.hardware.protocols import F64
 
+__all__ = ["CollisionGuard", "GuardReport", "GuardStatus", "PathCheck", "empty_world_for"]
 _MAX_SAMPLES = 64
-
-
-class GuardStatus(StrEnum):
-    CLEAR = "clear"
-    SLOWING = "slowing"
-    STOPPED = "stopped"  # braking or held: the next step would come too close
-    MOVING_AWAY = "moving_away"
-    OVERRIDE = "override"
-    DISABLED = "disabled"
-
-
-@dataclass(frozen=True)
-class PathCheck:
-    """The smallest clearance along a step and its braking path, and where it is."""
-
-    clearance_m: float  # effective minimum over samples: world, and self shifted (see below)
-    world_m: float  # the smallest world clearance along the path
-    at_next_m: float  # the effective clearance at q_next itself
-    true_at_next_m: float  # the plain clearance at q_next (world or self, whichever is less)
-    capsule: str | None
-    point_m: tuple[float, float, float] | None
-    obstacle: str  # "point", "floor", "self", "none"
-    other_capsule: str | None  # for self-collision
-    v_link_m_s: float
-    stopping_distance_m: float
-    samples: int
-
-
-@dataclass(frozen=True)
-class GuardReport:
-    status: GuardStatus
-    clearance_m: float | None  # at the accepted setpoint; None if beyond the horizon
-    margin_m: float  # clearance needed ahead at this speed: required + coasting + braking
-    required_m: float  # what every sample of the path must keep
-    stopping_distance_m: float
-    slow_down_m: float
-    speed_scale: float
-    closest_capsule: str | None
-    closest_point_m: tuple[float, float, float] | None
-    obstacle: str
-    other_capsule: str | None
-    override: bool
-    override_expires_in_s: float | None
-    override_by: str | None
-    no_map: bool
-    map_points: int
-    map_id: str
-    map_age_s: float | None
-    stops: int
-    reason: str
-
-
-@dataclass
-class _Override:
-    active: bool = False
-    expires_at_s: float = 0.0
-    by: str | None = None
-
-
-GuardEvent = Callable[[str, str, dict[str, object]], None]
 
 
 @dataclass
@@ -147,9 +126,14 @@ class CollisionGuard:
         self.world = world
         self.clock = clock
         self._wall = wall_clock or time.time
-        self._override = _Override()
-        self._lock = threading.Lock()
         self._mem = _Memory()
+        self._override = HeldSwitch(
+            "override", "collision override", cfg.override_timeout_s, clock, self._emit
+        )
+        self._unmapped = HeldSwitch(
+            "unmapped", "motion without a map", cfg.unmapped_timeout_s, clock, self._emit
+        )
+        self._line: UnmappedLine | None = None
         self._mask = capsules.world_mask
         self._radius = capsules.radius_m
         # a path clear of the world by this much is clear for every decision below
@@ -161,30 +145,25 @@ class CollisionGuard:
             + 0.001
         )
 
-    # ---- override -------------------------------------------------------------------------
+    # ---- the operator's switches ---------------------------------------------------------
     def set_override(self, active: bool, by: str) -> None:
-        with self._lock:
-            if active:
-                self._override = _Override(True, self.clock.now() + self.cfg.override_timeout_s, by)
-            else:
-                was = self._override.active
-                self._override = _Override()
-                if not was:
-                    return
-        kind = "override_on" if active else "override_off"
-        text = "collision override engaged" if active else "collision override released"
-        self._emit(kind, text, {"by": by})
+        self._override.set(active, by)
+
+    def set_unmapped(self, active: bool, by: str) -> None:
+        """The held acknowledgement of motion without a scanned map (logged, lapses)."""
+        self._unmapped.set(active, by)
+
+    def set_unmapped_line(self, q_from_rad: F64 | None, q_to_rad: F64 | None = None) -> None:
+        """Allow (or, with None, stop allowing) the joint-space line q_from -> q_to with no
+        map: the start-up path to a safe pose (planning/planner.py plans it)."""
+        if q_from_rad is None or q_to_rad is None:
+            self._line = None
+            return
+        tol = self.cfg.unmapped_line_tolerance_rad
+        self._line = UnmappedLine(np.array(q_from_rad), np.array(q_to_rad), tol)
 
     def _override_active(self) -> bool:
-        with self._lock:
-            ov = self._override
-            if ov.active and self.clock.now() > ov.expires_at_s:
-                self._override = _Override()
-                expired_by = ov.by
-            else:
-                return ov.active
-        self._emit("override_expired", "collision override timed out", {"by": expired_by})
-        return False
+        return self._override.active()
 
     # ---- events ---------------------------------------------------------------------------
     def add_listener(self, listener: GuardEvent) -> None:
@@ -245,12 +224,14 @@ class CollisionGuard:
             if res_i.clearance_m < best.c:
                 pt = None if res_i.point_m is None else _tuple3(res_i.point_m)
                 idx = res_i.capsule_index
+                k = res_i.point_index
                 best = _Best(
                     res_i.clearance_m,
                     self.capsules.names[idx] if idx >= 0 else None,
                     pt,
                     res_i.obstacle,
                     None,
+                    float(world.inflation_m[k]) if k >= 0 else 0.0,
                 )
             if i == n_step - 1:
                 at_next = res_i.clearance_m
@@ -282,6 +263,7 @@ class CollisionGuard:
             v_link,
             stop_m,
             len(samples),
+            best.u if best.obstacle == "point" else 0.0,
         )
 
     def required_m(self, override: bool) -> float:
@@ -297,14 +279,27 @@ class CollisionGuard:
             return proposal
         world = self.world.current()
         override = self._override_active()
+        no_map = world.n_points == 0
+        unmapped = self._unmapped.active()
+        line = self._line
+        on_line = (
+            no_map
+            and line is not None
+            and line.contains(proposal.q_rad)
+            and line.along(proposal.qd_rad_s)
+        )
+        if line is not None and line.reached(state.q_rad):
+            self._line = None  # the safe pose is reached: the line is spent
         cap = 1.0
-        if world.n_points == 0:
+        if no_map:
             cap = self.cfg.no_map_speed_fraction
         if override:
             cap = min(cap, self.cfg.override_speed_fraction)
         if cap < 1.0:
             proposal = self._capped(state, proposal, qd_desired, cap, p)
         check = self.check_path(state.q_rad, proposal, p)
+        if no_map and not (unmapped or on_line):
+            return self._unmapped_only(state, proposal, check, override, p)
         c_now = self._mem.clearance_m
         stop_ref = self._mem.stop_ref_m
         # after a stop, closing in on the stop's clearance needs a little extra room (no
@@ -338,6 +333,33 @@ class CollisionGuard:
                 status = GuardStatus.OVERRIDE if override else GuardStatus.SLOWING
                 return self._accept(slowed, check_s, req_s, status, s, "near an obstacle")
         return self._brake(state, check, req, p)
+
+    def _unmapped_only(
+        self,
+        state: ServoState,
+        proposal: ServoState,
+        check: PathCheck,
+        override: bool,
+        p: ServoParams,
+    ) -> ServoState:
+        """No map, no acknowledgement, not on a safe line: only a retreat from the known
+        geometry, from inside its slow-down band, is accepted; anything else brakes."""
+        req = self.required_m(override)
+        c_now = self._mem.clearance_m
+        moving = bool(np.any(proposal.q_rad != state.q_rad))
+        retreat = (
+            check.clearance_m > c_now + self.cfg.away_tolerance_m
+            and c_now < req + self.cfg.slow_down_m
+        )
+        if moving and retreat:
+            why = "no map: moving away from the known geometry"
+            return self._accept(proposal, check, req, GuardStatus.NO_MAP, 1.0, why)
+        braked, _ = propose(state, np.zeros_like(state.qd_rad_s), p)
+        result = ServoState(braked.q_rad, braked.qd_rad_s, state.status)
+        after = self.check_path(state.q_rad, result, p) if moving else check
+        why = "no map: hold the unmapped acknowledgement, or go to a safe pose" if moving else ""
+        self._accept(result, after, req, GuardStatus.NO_MAP, 0.0, why or "holding (no map)")
+        return result
 
     # ---- outcomes -------------------------------------------------------------------------
     def _capped(
@@ -393,10 +415,12 @@ class CollisionGuard:
         self, status: GuardStatus, check: PathCheck | None, req: float, scale: float, reason: str
     ) -> None:
         world = self.world.current()
-        with self._lock:
-            ov = self._override
+        ov, um = self._override.snapshot(), self._unmapped.snapshot()
         horizon = world.horizon_m
         at = check.true_at_next_m if check else math.inf
+        no_map = world.n_points == 0
+        if no_map and status not in (GuardStatus.STOPPED, GuardStatus.DISABLED):
+            status = GuardStatus.NO_MAP  # never "clear" without a map
         self._mem.status = status
         self._mem.report = GuardReport(
             status=status,
@@ -411,14 +435,20 @@ class CollisionGuard:
             obstacle=check.obstacle if check else "none",
             other_capsule=check.other_capsule if check else None,
             override=ov.active,
-            override_expires_in_s=ov.expires_at_s - self.clock.now() if ov.active else None,
+            override_expires_in_s=self._override.expires_in_s(),
             override_by=ov.by,
-            no_map=world.n_points == 0,
+            no_map=no_map,
             map_points=world.n_points,
             map_id=world.map_id,
             map_age_s=self._wall() - world.built_at if world.n_points else None,
             stops=self._mem.stops,
             reason=reason,
+            uncertainty_m=check.uncertainty_m if check else 0.0,
+            unmapped=um.active,
+            unmapped_expires_in_s=self._unmapped.expires_in_s(),
+            unmapped_by=um.by,
+            unmapped_line=self._line is not None,
+            scene_primitives=world.scene.n_primitives,
         )
 
 
@@ -429,6 +459,7 @@ class _Best:
     point: tuple[float, float, float] | None = None
     obstacle: str = "none"
     other: str | None = None
+    u: float = 0.0
 
 
 def _max_travel(a0: F64, a1: F64, b0: F64, b1: F64) -> float:
@@ -443,9 +474,12 @@ def _tuple3(v: F64) -> tuple[float, float, float]:
 
 
 def _reason(check: PathCheck, req: float) -> str:
-    what = {"floor": "the floor", "point": "a map point", "self": f"{check.other_capsule}"}.get(
-        check.obstacle, "an obstacle"
-    )
+    what = {
+        "floor": "the floor",
+        "point": "a map point",
+        "scene": "the known geometry",
+        "self": f"{check.other_capsule}",
+    }.get(check.obstacle, "an obstacle")
     return (
         f"{check.capsule} would come within {check.clearance_m * 1000:.0f} mm of {what} "
         f"(needs {req * 1000:.0f} mm at {check.v_link_m_s:.2f} m/s)"

@@ -26,6 +26,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from rigconsole.clock import Clock
+from rigconsole.collision.gaps import sampling_gap_m
 from rigconsole.errors import BadRequest, Conflict
 from rigconsole.hardware.errors import DeviceError
 from rigconsole.mapping.cloud import Cloud, base2ptu, filter_cloud, readings_to_cloud
@@ -39,6 +40,7 @@ from rigconsole.mapping.patterns import (
     run_main,
 )
 from rigconsole.mapping.sensors import Calibration
+from rigconsole.mapping.uncertainty import range_uncertainty_m
 from rigconsole.storage.scans import ScanRecord, ScanStore
 
 if TYPE_CHECKING:
@@ -313,14 +315,36 @@ class ScanService:
     def refresh_map(self) -> dict[str, Any]:
         """Hand the active map (union of the chosen scans) to the collision world."""
         ids = [i for i in self.store.active_ids() if self.store.get(i) is not None]
-        points = self.store.union(ids)
+        points, inflation_m = self._map_with_uncertainty(ids)
         self.map_ids = ids
-        self.rig.world.rebuild_async(points, map_id="scans:" + ",".join(map(str, ids)))
+        self.rig.world.rebuild_async(
+            points, map_id="scans:" + ",".join(map(str, ids)), inflation_m=inflation_m
+        )
         return {
             "scan_ids": ids,
             "point_count": int(points.shape[0]),
             "default": self.store.selection() is None,
         }
+
+    def _map_with_uncertainty(self, ids: list[int]) -> tuple[F64, F64]:
+        """The union of the scans and each point's uncertainty (mapping/uncertainty.py): the
+        sampling gap over the union, the range and beam terms from each scan's PTU origin."""
+        rig, gcfg = self.rig, self.rig.cfg.guard
+        chunks, sensor_terms = [], []
+        for i in ids:
+            pts = self.store.points(i)
+            record = self.store.get(i)
+            chunks.append(pts)
+            if record is None or record.q_rad is None or not self.calibrations:
+                sensor_terms.append(np.zeros(len(pts)))  # an import: no sensor origin
+                continue
+            T = base2ptu(rig.kin, np.array(record.q_rad), rig.cfg.arm.ptu_mount)
+            origin = tuple(float(v) for v in T[:3, 3])
+            terms = range_uncertainty_m(pts, origin, self.calibrations[0], gcfg)
+            sensor_terms.append(terms)
+        points = np.concatenate(chunks) if chunks else np.empty((0, 3))
+        extra = np.concatenate(sensor_terms) if sensor_terms else np.empty(0)
+        return points, sampling_gap_m(points, gcfg.map_max_gap_m) + extra
 
     def set_map(self, scan_ids: list[int] | None) -> dict[str, Any]:
         if scan_ids is not None:
