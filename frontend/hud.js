@@ -117,6 +117,11 @@ export function drawHud(canvas, m) {
     banner(ctx, W, y, `WATCHDOG STOP: no command for ${Math.round(m.timeoutMs)} ms`, COLORS.bad); y += 42;
   }
   if (guard?.override) { banner(ctx, W, y, "OVERRIDE ACTIVE — collision stop disabled", COLORS.ovr); y += 42; }
+  if (guard?.no_map) {
+    const t = guard.unmapped ? "NO MAP — unmapped motion acknowledged: only known geometry is guarded"
+      : "NO MAP — the arm holds: scan, go to a safe pose, or hold Unmapped";
+    banner(ctx, W, y, t, COLORS.bad); y += 42;
+  }
   if (guard && (guard.status === "stopped" || guard.status === "slowing")) {
     const c = guard.clearance_m === null ? "—" : `${(guard.clearance_m * 100).toFixed(1)} cm`;
     const need = `${(guard.margin_m * 100).toFixed(1)} cm`;

@@ -6,7 +6,7 @@ const SIGN = [[1, -1], [-1, 1], [-1, 1], [1, -1], [-1, 1]];
 export const KEY_ACTIONS = {
   KeyM: "mode", Equal: "speed_up", Minus: "speed_down", KeyG: "gripper", Escape: "stop",
   KeyP: "scan_position", Digit1: "main_scan", Digit2: "local_scan", KeyN: "load_map",
-  KeyV: "override", KeyH: "reset_heading", KeyT: "head_tracking",
+  KeyV: "override", KeyN: "unmapped", KeyH: "reset_heading", KeyT: "head_tracking",
 };
 
 export class KeyboardInput {

@@ -13,7 +13,7 @@ const params = new URLSearchParams(location.search);
 const token = params.get("token") || sessionStorage.getItem("rigconsole.token") || "";
 const deg = (r) => ((r * 180) / Math.PI).toFixed(1);
 const clamp = (v, lo, hi) => Math.max(lo, Math.min(hi, v));
-const HOLD_ACTIONS = new Set(["override"]);
+const HOLD_ACTIONS = new Set(["override", "unmapped"]);
 
 const ui = {
   mode: "joint", state: null, lease: null, role: null, connected: false, video: null,
@@ -73,6 +73,7 @@ const actions = {
   head_tracking: () => toggleHead(),
   stop: () => { teleop.send("stop", { reason: "operator" }); return api("POST", "/api/robot/stop").then(() => log("stop")); },
   override: (down) => api("PUT", "/api/guard/override", { active: down }),
+  unmapped: (down) => api("PUT", "/api/guard/unmapped", { active: down }),
 };
 
 function setSpeed(delta) {
@@ -216,10 +217,10 @@ function onState(msg) {
   const r = s.robot, g = s.guard, l = s.loop, p = s.ptu;
   $("st-rig").textContent = `${r.initialized ? "initialized" : "not initialized"} · ${r.homed ? "homed" : "not homed"} · ${r.busy ? "busy: " + r.busy : r.status}${r.command_source ? " (" + r.command_source + ")" : ""}`;
   $("st-loop").textContent = `${l.rate_hz} Hz · period p50 ${l.period_ms_p50?.toFixed(1)} / p99 ${l.period_ms_p99?.toFixed(1)} ms · overruns ${l.overruns}`;
-  const gclass = { clear: "g-ok", moving_away: "g-ok", slowing: "g-warn", stopped: "g-bad", override: "g-ovr" }[g.status] || "";
+  const gclass = { clear: "g-ok", moving_away: "g-ok", slowing: "g-warn", stopped: "g-bad", override: "g-ovr", no_map: "g-bad" }[g.status] || "";
   $("st-guard").innerHTML = "";
   const span = document.createElement("span"); span.className = gclass;
-  span.textContent = `${g.status}${g.override ? " · OVERRIDE" : ""}${g.reason ? " · " + g.reason : ""}${g.no_map ? " · no map (slow)" : ""}`;
+  span.textContent = `${g.status}${g.override ? " · OVERRIDE" : ""}${g.reason ? " · " + g.reason : ""}${g.no_map ? (g.unmapped ? " · NO MAP: acknowledged, capped speed" : " · NO MAP: hold \"Unmapped\" to move") : ""}`;
   $("st-guard").append(span);
   const c = g.clearance_m === null ? "beyond horizon" : `${(g.clearance_m * 100).toFixed(1)} cm`;
   $("st-clear").textContent = `${c} (needs ${(g.margin_m * 100).toFixed(1)} cm) · closest ${g.closest_capsule ?? "—"} · map ${g.map_points ?? 0} pts`;

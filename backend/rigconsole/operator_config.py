@@ -23,6 +23,7 @@ ACTIONS = (
     "load_map",
     "reset_heading",
     "override",
+    "unmapped",
     "head_tracking",
 )
 StdButton = Annotated[int, Field(ge=0, le=31)]

@@ -63,6 +63,13 @@ class OverrideRequest(_Strict):
     active: bool = Field(description="true engages the collision override, false releases it")
 
 
+class UnmappedRequest(_Strict):
+    active: bool = Field(
+        description="true acknowledges motion without a scanned map (held: send it again "
+        "within guard.unmapped_timeout_s), false releases it"
+    )
+
+
 class Accepted(BaseModel):
     accepted: bool = True
     detail: str = ""

@@ -6,6 +6,9 @@ import math
 import time
 from typing import Any
 
+import numpy as np
+
+from rigconsole.collision.gaps import sampling_gap_m
 from rigconsole.rig import RigService
 
 
@@ -26,12 +29,31 @@ def guard_state(rig: RigService) -> dict[str, Any]:
             "margin_m": rig.cfg.guard.base_margin_m,
             "override": False,
             "no_map": rig.world.current().n_points == 0,
+            "uncertainty_m": 0.0,
         }
     out = dict(report.__dict__)
     out["status"] = report.status.value
     out["clearance_m"] = None if report.clearance_m is None else _num(report.clearance_m)
     out["closest_point_m"] = list(report.closest_point_m) if report.closest_point_m else None
     out["base_margin_m"] = rig.cfg.guard.base_margin_m
+    return out
+
+
+def guard_explained(rig: RigService) -> dict[str, Any]:
+    """:func:`guard_state` and the map around the closest map point: its point spacing (the
+    local sampling gap, collision/gaps.py), measured now from the points within reach."""
+    out = guard_state(rig)
+    out["point_spacing_m"] = None
+    point = out.get("closest_point_m")
+    world = rig.world.current()
+    if out.get("obstacle") == "point" and point is not None and world.n_points:
+        gap_m = rig.cfg.guard.map_max_gap_m
+        pts = world.points_m
+        near = np.linalg.norm(pts - np.asarray(point), axis=1) <= 2 * gap_m
+        local = pts[near]
+        if len(local):
+            i = int(np.argmin(np.linalg.norm(local - np.asarray(point), axis=1)))
+            out["point_spacing_m"] = float(sampling_gap_m(local, gap_m)[i])
     return out
 
 

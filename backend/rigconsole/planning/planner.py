@@ -129,6 +129,7 @@ def plan_motion(
     rng: np.random.Generator,
     goal_label: str = "goal",
     kin: ArmKinematics | None = None,
+    safe_without_map: bool = False,
 ) -> Planned:
     """Plan from q_start to the nearest reachable of ``goals_rad`` (IK branches, in any order).
 
@@ -141,6 +142,9 @@ def plan_motion(
     q_start = np.asarray(q_start_rad, dtype=np.float64)
     checker = StateChecker(arm, capsules, world, margins_for(guard, cfg), cfg.edge_resolution_m)
     checker.margins = _relaxed(checker, q_start, guard)
+    if world.n_points == 0:  # nothing is known beyond the floor and the static scene
+        return _unmapped_line(checker, guard, cfg, q_start, goals_rad, limits, goal_label,
+                              safe_without_map, t0, rng)  # fmt: skip
     valid, n_goals = _valid_goals(checker, q_start, goals_rad, goal_label)
     result = _search(checker, cfg, q_start, valid, kin, rng, t0)
     tried = [{"goal_configurations": len(valid), **result.stats.__dict__}]
@@ -195,6 +199,44 @@ def _search(
                        goal_chains=chains, try_direct=False)  # fmt: skip
 
 
+def _unmapped_line(
+    checker: StateChecker,
+    guard: GuardConfig,
+    cfg: PlanningConfig,
+    q_start: F64,
+    goals_rad: list[F64],
+    limits: Limits,
+    goal_label: str,
+    safe_without_map: bool,
+    t0: float,
+    rng: np.random.Generator,
+) -> Planned:
+    """No map: only a safe pose (``guard.safe_without_map_poses``), along its joint-space line,
+    checked against the known geometry, at the capped speed (control/guard.py follows it)."""
+    if not safe_without_map or not goals_rad:
+        raise PlanConflict(
+            "no_map",
+            f"no scanned map: the planner cannot know what lies on the way to the {goal_label}. "
+            f"Scan first (the poses {', '.join(guard.safe_without_map_poses)} are reachable "
+            "without a map), or jog with the unmapped acknowledgement held",
+            details={"safe_without_map_poses": list(guard.safe_without_map_poses)},
+        )
+    goal = np.asarray(goals_rad[0], dtype=np.float64)
+    if not checker.edge_free(q_start, goal):
+        raise PlanRefused(
+            "no_path",
+            f"the straight line to the {goal_label} comes too close to the known geometry "
+            "(no map: only that line is allowed)",
+            details={"tried": [{"unmapped_line": True}]},
+        )
+    capped = Limits(limits.v_max_rad_s * guard.no_map_speed_fraction, limits.a_max_rad_s2,
+                    limits.dt_s)  # fmt: skip
+    stats = RrtStats()
+    tried = [{"unmapped_line": True}]
+    return _finish(checker, cfg, q_start, goal, [q_start, goal], capped, stats, tried, t0, rng,
+                   shortcut_rounds=0)  # fmt: skip
+
+
 def _finish(
     checker: StateChecker,
     cfg: PlanningConfig,
@@ -206,8 +248,10 @@ def _finish(
     tried: list[dict[str, Any]],
     t0: float,
     rng: np.random.Generator,
+    shortcut_rounds: int | None = None,
 ) -> Planned:
-    smooth = shortcut(checker, path, rounds=cfg.shortcut_rounds, rng=rng)
+    rounds = cfg.shortcut_rounds if shortcut_rounds is None else shortcut_rounds
+    smooth = shortcut(checker, path, rounds=rounds, rng=rng) if rounds else list(path)
     timed = time_path(
         smooth,
         v_max_rad_s=limits.v_max_rad_s,

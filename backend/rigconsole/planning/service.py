@@ -165,6 +165,8 @@ class PlanService:
             rng=rng,
             goal_label=goal.label,
             kin=rig.kin,
+            safe_without_map=goal.pose is not None
+            and goal.pose in rig.cfg.guard.safe_without_map_poses,
         )
         ptu = ptu_goal(goal, rig.kin, planned.q_goal_rad, rig.cfg.arm.ptu_mount, rig.ptu_limits_rad)
         checker = StateChecker(
@@ -172,6 +174,7 @@ class PlanService:
         )
         summary = self._summary(planned, checker, world.version, world.map_id, world.n_points)
         summary["goal"] = goal.as_dict()
+        summary["unmapped_line"] = world.n_points == 0  # the start-up line to a safe pose
         summary["ptu_goal_rad"] = list(ptu) if ptu else None
         wps = [[float(v) for v in q] for q in planned.waypoints_rad]
         plan_id = self.store.add(role, "planned", goal.as_dict(), summary, wps)
@@ -272,6 +275,8 @@ class PlanService:
         self._check_fresh(entry)
         if entry.ptu_rad is not None:
             rig.ptu_move(*entry.ptu_rad)
+        if entry.summary.get("unmapped_line"):  # no map: the guard follows only this line
+            rig.guard.set_unmapped_line(entry.planned.q_start_rad, entry.planned.q_goal_rad)
         cmd = rig.loop.command_trajectory(entry.planned.timed.q_rad, plan_id=plan_id)
         entry.status = "executing"
         self._run = _Run(entry, cmd, rig.clock.now(), rig.snapshot().tick)
@@ -343,6 +348,8 @@ class PlanService:
             if self._run is not run:
                 return
             self._run = None
+        if run.entry.summary.get("unmapped_line"):
+            self.rig.guard.set_unmapped_line(None)
         run.entry.status, run.entry.reason = status, reason
         run.entry.progress = 1.0 if status == "complete" else self._progress(run)
         self.rig.events.post(

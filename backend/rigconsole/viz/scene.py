@@ -230,12 +230,13 @@ class ArmScene:
 
     def _color_capsules(self, report: GuardReport | None, states: CapsuleStates) -> None:
         stopped = report is not None and report.status is GuardStatus.STOPPED
+        no_map = report is not None and report.no_map  # nothing known: red, never "clear"
         closest = report.closest_capsule if report is not None else None
         for i, handle in enumerate(self.capsule_handles):
             c = float(states.clearance_m[i])
             if not self.capsules.world_mask[i]:
                 color = COLOR_FIXED
-            elif c < states.margin_m or (stopped and closest == self.capsules.names[i]):
+            elif no_map or c < states.margin_m or (stopped and closest == self.capsules.names[i]):
                 color = COLOR_STOPPED
             elif c < states.margin_m + states.slow_down_m:
                 color = COLOR_SLOWING

@@ -264,6 +264,8 @@ class VizService:
         texts = {"guard": "starting", "clear": "-", "scan": "none"}
         if report is not None:
             ov = " (OVERRIDE)" if report.override else ""
+            if report.no_map:
+                ov += " (NO MAP: unmapped motion held)" if report.unmapped else " (NO MAP)"
             texts["guard"] = f"{report.status.value}{ov}"
             c = report.clearance_m
             who = report.closest_capsule or "-"
