@@ -283,7 +283,7 @@ class GuardConfig(_Frozen):
     scene: list[Primitive] = []
     # the map's uncertainty (control/guard.py): the local sampling gap is measured per point
     # from its neighbours within this radius; a point with none gets this value
-    map_max_gap_m: Annotated[float, Field(gt=0.005, le=1.0)] = 0.25
+    map_max_gap_m: Annotated[float, Field(gt=0.005, le=1.0)] = 0.12
     # the range sensor's output noise, 1 sigma (simulation: sim.range_noise_v; a real rig:
     # the calibration's residual), how many sigmas the margin covers, and the beam's half
     # angle (a reading may come from anywhere across the beam)

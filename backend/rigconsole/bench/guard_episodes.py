@@ -19,6 +19,7 @@ from rigconsole.control.guard import CollisionGuard, GuardStatus
 from rigconsole.control.loop import ServoLoop
 from rigconsole.hardware.protocols import F64
 from rigconsole.kinematics import ArmKinematics
+from rigconsole.mapping.uncertainty import map_inflation_m
 from rigconsole.sim.arm import SimArm
 from rigconsole.sim.world import SimWorld
 
@@ -53,6 +54,7 @@ class EpisodeEnv:
     guard: CollisionGuard
     capsules: CapsuleModel
     kin: ArmKinematics
+    map_inflation_m: F64
     stops: list[str] = field(default_factory=list)
 
 
@@ -65,8 +67,11 @@ def make_env(cfg: ConsoleConfig | None = None, seed: int = 0) -> EpisodeEnv:
     # the floor is the guard's exact plane; the map keeps what stands on it
     pts = pts[pts[:, 2] > 0.005]
     g = cfg.guard
+    inflation = map_inflation_m(pts, g)  # the product's per-point uncertainty
     holder = WorldHolder(
-        world=CollisionWorld.build(pts, floor_z_m=g.floor_z_m, horizon_m=g.horizon_m)
+        world=CollisionWorld.build(
+            pts, floor_z_m=g.floor_z_m, horizon_m=g.horizon_m, inflation_m=inflation
+        )
     )
     kin = ArmKinematics(cfg.arm)
     capsules = CapsuleModel(cfg.arm, kin)
@@ -75,7 +80,7 @@ def make_env(cfg: ConsoleConfig | None = None, seed: int = 0) -> EpisodeEnv:
     arm.home()
     guard = CollisionGuard(g, capsules, holder, clock)
     loop = ServoLoop(cfg.arm, cfg.servo, arm, kin, clock, guard=guard)
-    env = EpisodeEnv(cfg, clock, world, pts, arm, loop, guard, capsules, kin)
+    env = EpisodeEnv(cfg, clock, world, pts, arm, loop, guard, capsules, kin, inflation)
     guard.add_listener(
         lambda kind, msg, data: env.stops.append(kind) if kind == "guard_stop" else None
     )

@@ -23,7 +23,8 @@ nearest of them (half the diagonal). Bins with no neighbour within
 at all gets ``max_gap_m``. This is an estimate for a locally smooth surface, not a bound on
 what was never seen: unscanned space is not in any map.
 
-``sampling_gap_m`` is the numba kernel (a uniform hash of cell ``max_gap_m``);
+Holes wider than ``max_gap_m`` read as the surface's edge (bounded work per point).
+``sampling_gap_m`` is the numba kernel (a uniform hash of cells ``max_gap_m / 2``);
 ``sampling_gap_brute`` the numpy reference every pair against every pair.
 """
 
@@ -43,6 +44,7 @@ _BIN_SIN = math.sin(math.radians(22.5))
 _K_NORMAL = 12  # neighbours that fix the local tangent plane
 _PLANE_RATIO = 0.05  # ... if they span a plane: middle eigenvalue >= this x the largest
 _OFF_PLANE_COS = math.cos(math.radians(45.0))  # farther off the plane: not a gap in it
+_CELLS_PER_GAP = 2
 _SECTORS = 6  # ... and on it, the neighbours compete in 60-degree sectors
 
 
@@ -63,7 +65,7 @@ def _gaps_py(pts: F64, max_gap: float, out: F64) -> None:
         lo[k] = pts[0, k]
         for i in range(n):
             lo[k] = min(lo[k], pts[i, k])
-    inv = 1.0 / max_gap
+    inv = _CELLS_PER_GAP / max_gap  # cells of max_gap / 2, searched 2 deep
     cell = np.empty((n, 3), np.int64)
     dims = np.zeros(3, np.int64)
     for i in range(n):
@@ -86,9 +88,9 @@ def _gaps_py(pts: F64, max_gap: float, out: F64) -> None:
         for k in range(_K_NORMAL):
             best_d[k], best_j[k] = math.inf, -1
         ix, iy, iz = cell[i, 0], cell[i, 1], cell[i, 2]
-        for cz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
-            for cy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
-                for cx in range(max(ix - 1, 0), min(ix + 2, dims[0])):
+        for cz in range(max(iz - _CELLS_PER_GAP, 0), min(iz + _CELLS_PER_GAP + 1, dims[2])):
+            for cy in range(max(iy - _CELLS_PER_GAP, 0), min(iy + _CELLS_PER_GAP + 1, dims[1])):
+                for cx in range(max(ix - _CELLS_PER_GAP, 0), min(ix + _CELLS_PER_GAP + 1, dims[0])):
                     c = cx + dims[0] * (cy + dims[1] * cz)
                     s = np.searchsorted(skey, c)
                     while s < n and skey[s] == c:
@@ -101,9 +103,9 @@ def _gaps_py(pts: F64, max_gap: float, out: F64) -> None:
                             continue
                         _keep_nearest(best_d, best_j, d2, j)
         t, plane = _frame(pts, i, best_d, best_j)
-        for cz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
-            for cy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
-                for cx in range(max(ix - 1, 0), min(ix + 2, dims[0])):
+        for cz in range(max(iz - _CELLS_PER_GAP, 0), min(iz + _CELLS_PER_GAP + 1, dims[2])):
+            for cy in range(max(iy - _CELLS_PER_GAP, 0), min(iy + _CELLS_PER_GAP + 1, dims[1])):
+                for cx in range(max(ix - _CELLS_PER_GAP, 0), min(ix + _CELLS_PER_GAP + 1, dims[0])):
                     c = cx + dims[0] * (cy + dims[1] * cz)
                     s = np.searchsorted(skey, c)
                     while s < n and skey[s] == c:
