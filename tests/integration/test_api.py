@@ -139,6 +139,8 @@ def test_nan_and_malformed_json_are_422_not_500(homed: TestClient) -> None:
 
 def test_rest_jog_moves_the_joint_and_ends_by_itself(homed: TestClient) -> None:
     q0 = state(homed)["robot"]["q_rad"]
+    # no map yet: motion needs the operator's held acknowledgement (control/guard.py)
+    assert homed.put("/api/guard/unmapped", headers=OP, json={"active": True}).status_code == 200
     r = homed.post(
         "/api/robot/jog",
         headers=OP,
@@ -265,3 +267,23 @@ def test_a_silent_ptu_is_a_503_the_rig_stays_safe_and_the_driver_recovers(
     )
     kinds = [e["kind"] for e in homed.get("/api/events?limit=1000", headers=OP).json()["events"]]
     assert "device_fault" in kinds and "device_recovered" in kinds
+
+
+def test_without_a_map_the_guard_says_no_map_and_a_jog_waits_for_the_acknowledgement(
+    homed: TestClient,
+) -> None:
+    q0 = state(homed)["robot"]["q_rad"]
+    jog = {"mode": "joint", "velocity": [0.5, 0, 0, 0, 0], "duration_s": 0.3}
+    assert homed.post("/api/robot/jog", headers=OP, json=jog).status_code == 200
+    wait_for(lambda: state(homed)["robot"]["status"] == "idle")
+    assert state(homed)["robot"]["q_rad"] == pytest.approx(q0, abs=1e-6)
+    guard = homed.get("/api/guard", headers=SUP).json()
+    assert guard["status"] == "no_map" and guard["no_map"] and not guard["unmapped"]
+    assert "uncertainty_m" in guard and "point_spacing_m" in guard
+    assert homed.put("/api/guard/unmapped", headers=OP, json={"active": True}).status_code == 200
+    assert homed.put("/api/guard/unmapped", headers=OP, json={"active": False}).status_code == 200
+    kinds = [e["kind"] for e in homed.get("/api/events?limit=1000", headers=SUP).json()["events"]]
+    assert "unmapped_on" in kinds and "unmapped_off" in kinds
+    # the planner refuses anything but a safe pose with no map
+    r = homed.post("/api/plans", headers=OP, json={"q_rad": [0.3, -1.2, 1.2, -0.5, 0.0]})
+    assert r.status_code == 409 and r.json()["error"] == "no_map"

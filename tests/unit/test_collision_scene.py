@@ -118,3 +118,29 @@ def test_scene_beyond_the_horizon_keeps_the_horizon_answer() -> None:
     assert res.clearance_m == pytest.approx(0.1)
     exact = world.clearance(p0, p1, r, horizon_m=math.inf)
     assert exact.clearance_m == pytest.approx(0.6 - 0.03, abs=TOL_M)
+
+
+def test_planner_edges_see_the_scene_and_agree_with_the_reference() -> None:
+    from rigconsole.collision import CapsuleModel
+    from rigconsole.config import load_config
+    from rigconsole.kinematics import ArmKinematics
+    from rigconsole.planning.checker import Margins, StateChecker
+
+    cfg = load_config()
+    kin = ArmKinematics(cfg.arm)
+    caps = CapsuleModel(cfg.arm, kin)
+    scene = StaticScene.from_primitives(PRIMS[1:4])
+    world = CollisionWorld.empty(floor_z_m=0.0, horizon_m=0.15, scene=scene)
+    checker = StateChecker(cfg.arm, caps, world, Margins(0.042, 0.022), 0.005)
+    rng = np.random.default_rng(8)
+    qs = rng.uniform(kin.q_min_rad, kin.q_max_rad, (120, 5))
+    blocked = 0
+    for qa, qb in zip(qs[::2], qs[1::2], strict=True):
+        fast = checker.edge_free(qa, qb)
+        assert fast == checker.edge_free_reference(qa, qb)
+        blocked += not fast
+    assert blocked > 0  # the scene really blocks some edges
+    empty = StateChecker(
+        cfg.arm, caps, CollisionWorld.empty(floor_z_m=0.0), Margins(0.042, 0.022), 0.005
+    )
+    assert sum(empty.edge_free(a, b) for a, b in zip(qs[::2], qs[1::2], strict=True)) > 60 - blocked

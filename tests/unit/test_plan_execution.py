@@ -104,6 +104,7 @@ def test_a_new_jog_replaces_the_trajectory_at_once() -> None:
 
 def test_when_the_guard_slows_the_arm_it_stays_on_the_planned_path() -> None:
     g = make_guarded(None, q0=HOME)  # no map: the guard caps the speed at a quarter
+    g.guard.set_unmapped(True, by="operator")  # ... once the operator acknowledges it
     samples = _plan(g, SCAN)
     g.loop.command_trajectory(samples)
     off = 0.0
