@@ -282,8 +282,12 @@ def test_without_a_map_the_guard_says_no_map_and_a_jog_waits_for_the_acknowledge
     assert "uncertainty_m" in guard and "point_spacing_m" in guard
     assert homed.put("/api/guard/unmapped", headers=OP, json={"active": True}).status_code == 200
     assert homed.put("/api/guard/unmapped", headers=OP, json={"active": False}).status_code == 200
-    kinds = [e["kind"] for e in homed.get("/api/events?limit=1000", headers=SUP).json()["events"]]
-    assert "unmapped_on" in kinds and "unmapped_off" in kinds
+
+    def kinds() -> list[str]:
+        events = homed.get("/api/events?limit=1000", headers=SUP).json()["events"]
+        return [e["kind"] for e in events]
+
+    wait_for(lambda: "unmapped_on" in kinds() and "unmapped_off" in kinds())
     # the planner refuses anything but a safe pose with no map
     r = homed.post("/api/plans", headers=OP, json={"q_rad": [0.3, -1.2, 1.2, -0.5, 0.0]})
     assert r.status_code == 409 and r.json()["error"] == "no_map"

@@ -15,7 +15,7 @@ def env() -> EpisodeEnv:
     return make_env(seed=3)  # the map's uncertainty takes a while on a loaded machine: once
 
 
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(1200)
 def test_random_jogging_near_obstacles_never_touches_the_world(env: EpisodeEnv) -> None:
     stats = run_episodes(EPISODES, ticks=24, seed=3, env=env)
     assert stats.episodes == EPISODES

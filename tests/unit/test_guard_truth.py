@@ -150,6 +150,7 @@ def _override_at_the_wall(inflation: np.ndarray | None, spacing_m: float) -> flo
     return worst
 
 
+@pytest.mark.timeout(600)
 def test_override_on_a_sampled_map_never_touches_the_true_surface() -> None:
     # the second bug: under override the guard believed 2.6 mm to the nearest map
     # point while the arm sat 0.6 mm inside the pipe; between points the surface is closer

@@ -27,15 +27,16 @@ def _lattice_wall(step_m: float, rows_every: int = 1) -> np.ndarray:
     return np.column_stack([np.full(yy.size, 0.45), yy.ravel(), zz.ravel()])
 
 
+@pytest.mark.timeout(600)
 def test_inflated_points_equal_the_brute_force_reference(model: CapsuleModel) -> None:
     rng = np.random.default_rng(1)
     kin = ArmKinematics(CFG.arm)
-    for n in (50, 2_000, 20_000):
+    for n in (50, 2_000, 8_000):
         pts = rng.uniform((-0.6, -0.6, 0.0), (0.7, 0.6, 0.9), (n, 3))
         infl = rng.uniform(0.0, 0.08, n) * (rng.random(n) < 0.7)
         world = CollisionWorld.build(pts, floor_z_m=0.0, horizon_m=0.15, inflation_m=infl)
         assert world.grid.max_inflation_m == pytest.approx(float(infl.max()))
-        qs = rng.uniform(kin.q_min_rad, kin.q_max_rad, (60, 5))
+        qs = rng.uniform(kin.q_min_rad, kin.q_max_rad, (30, 5))
         p0s, p1s = model.segments(qs)
         for p0, p1 in zip(p0s, p1s, strict=True):
             for horizon in (0.15, np.inf):

@@ -25,7 +25,7 @@ def _plan(g: Guarded, goal: np.ndarray) -> np.ndarray:
     limits = Limits(p.v_max_rad_s, p.a_max_rad_s2 * 0.95, p.dt_s)
     planned = plan_motion(CFG.arm, CFG.guard, CFG.planning, g.capsules, g.holder.current(),
                           g.arm.read_joints(), [goal], limits, rng=np.random.default_rng(0),
-                          kin=g.kin)  # fmt: skip
+                          kin=g.kin, safe_without_map=True)  # fmt: skip
     return planned.timed.q_rad
 
 
@@ -104,8 +104,8 @@ def test_a_new_jog_replaces_the_trajectory_at_once() -> None:
 
 def test_when_the_guard_slows_the_arm_it_stays_on_the_planned_path() -> None:
     g = make_guarded(None, q0=HOME)  # no map: the guard caps the speed at a quarter
-    g.guard.set_unmapped(True, by="operator")  # ... once the operator acknowledges it
-    samples = _plan(g, SCAN)
+    samples = _plan(g, SCAN)  # with no map: the scan pose's joint-space line
+    g.guard.set_unmapped_line(HOME, SCAN)  # as the plan service hands it to the guard
     g.loop.command_trajectory(samples)
     off = 0.0
     for _ in range(len(samples) * 6):
