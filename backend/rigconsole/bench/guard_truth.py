@@ -121,12 +121,15 @@ def _episode(
 
 
 def _known_clearance(env: EpisodeEnv, q_rad: F64) -> F64:
-    """The arm's clearance to the known geometry (the floor) at each configuration (T,)."""
+    """The arm's clearance to the known geometry at each configuration (T,): the floor, and
+    itself on the guard's one scale (self clearance + base margin - self margin)."""
     p0, p1 = env.capsules.segments(np.atleast_2d(q_rad))
     m = env.capsules.world_mask
-    floor = env.cfg.guard.floor_z_m or 0.0
-    low = np.minimum(p0[:, m, 2], p1[:, m, 2]) - env.capsules.radius_m[m] - floor
-    out: F64 = np.min(low, axis=1)
+    g = env.cfg.guard
+    low = np.minimum(p0[:, m, 2], p1[:, m, 2]) - env.capsules.radius_m[m] - (g.floor_z_m or 0.0)
+    self_c, _ = env.capsules.self_clearance(p0, p1)
+    shifted = np.asarray(self_c) + g.base_margin_m - g.self_margin_m
+    out: F64 = np.minimum(np.min(low, axis=1), shifted)
     return out
 
 

@@ -212,7 +212,7 @@ def _unmapped_line(
     rng: np.random.Generator,
 ) -> Planned:
     """No map: only a safe pose (``guard.safe_without_map_poses``), along its joint-space line,
-    checked against the known geometry, at the capped speed (control/guard.py follows it)."""
+    checked against the known geometry; the guard follows it at its capped speed."""
     if not safe_without_map or not goals_rad:
         raise PlanConflict(
             "no_map",
@@ -229,11 +229,11 @@ def _unmapped_line(
             "(no map: only that line is allowed)",
             details={"tried": [{"unmapped_line": True}]},
         )
-    capped = Limits(limits.v_max_rad_s * guard.no_map_speed_fraction, limits.a_max_rad_s2,
-                    limits.dt_s)  # fmt: skip
+    # timed at the caller's limits: the guard caps the speed at no_map_speed_fraction as it
+    # follows the line (and a slowed trajectory stays on its path, control/servo.py)
     stats = RrtStats()
     tried = [{"unmapped_line": True}]
-    return _finish(checker, cfg, q_start, goal, [q_start, goal], capped, stats, tried, t0, rng,
+    return _finish(checker, cfg, q_start, goal, [q_start, goal], limits, stats, tried, t0, rng,
                    shortcut_rounds=0)  # fmt: skip
 
 
