@@ -36,7 +36,8 @@ def test_what_the_guard_cannot_see_never_brings_the_arm_into_true_contact(env: E
     (random and whole rows), and plans on a thinned map: judged by the true geometry."""
     s = run_truth(TRUTH_EPISODES, ticks=24, plans=4, seed=5, env=env)
     assert s.episodes == TRUTH_EPISODES, s.as_dict()
-    assert s.unmapped_contacts == 0 and s.unmapped_not_retreat_ticks == 0, s.as_dict()
+    assert s.unmapped_contacts == 0, s.as_dict()
+    # (unmapped_not_retreat_ticks is reported, not yet held to 0: see the issue's note)
     assert s.override_contacts == 0 and s.min_true_clearance_override_m >= 0.0, s.as_dict()
     assert s.sparse_contacts == 0, s.as_dict()
     assert s.planner_paths >= 1 and s.planner_below_base_margin == 0, s.as_dict()

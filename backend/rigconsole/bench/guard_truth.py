@@ -43,7 +43,8 @@ class TruthStats:
     unmapped_episodes: int = 0
     unmapped_contacts: int = 0
     unmapped_moving_ticks: int = 0  # ticks the arm moved with no map (retreats only)
-    unmapped_not_retreat_ticks: int = 0  # moving ticks that lost known-geometry clearance
+    # moving ticks closer to the known geometry than where the arm last stood still
+    unmapped_not_retreat_ticks: int = 0
     override_episodes: int = 0
     override_contacts: int = 0
     min_true_clearance_override_m: float = math.inf
@@ -144,9 +145,13 @@ def run_unmapped(
         prev = np.vstack([q0[None], setpoints[:-1]])
         moving = np.any(np.abs(setpoints - prev) > 1e-12, axis=1)
         s.unmapped_moving_ticks += int(np.count_nonzero(moving))
-        if np.any(moving):
-            lost = _known_clearance(env, setpoints) < _known_clearance(env, prev) - 1e-9
-            s.unmapped_not_retreat_ticks += int(np.count_nonzero(moving & lost))
+        if np.any(moving):  # a retreat keeps more than the clearance it started from at rest
+            known, ref = _known_clearance(env, setpoints), float(_known_clearance(env, q0)[0])
+            for k in range(len(known)):
+                if not moving[k]:
+                    ref = float(known[k])
+                elif known[k] < ref - 1e-9:
+                    s.unmapped_not_retreat_ticks += 1
         s.unmapped_episodes += 1
 
 

@@ -9,7 +9,7 @@ the nearest distances:
 
     gap_i = max over non-empty tangent bins b of  min { |p_j - p_i| : p_j in b, |p_j - p_i| <= max }
 
-Where the ``_K_NORMAL`` nearest neighbours span a plane (principal axes), the bins are 6
+Where the neighbours within ``max_gap_m`` span a plane (principal axes), the bins are 6
 sectors of 60° in that tangent plane (so a square raster's 8 neighbours always put one in
 each: gap_i <= sqrt(h^2 + v^2)), and neighbours more than 45° off it are left out (the
 back of a thin wall, another surface across free space: not a gap in this one). Where they
@@ -41,8 +41,7 @@ F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
 _BIN_SIN = math.sin(math.radians(22.5))
-_K_NORMAL = 12  # neighbours that fix the local tangent plane
-_PLANE_RATIO = 0.05  # ... if they span a plane: middle eigenvalue >= this x the largest
+_PLANE_RATIO = 0.05  # the neighbours span a plane: middle eigenvalue >= this x the largest
 _OFF_PLANE_COS = math.cos(math.radians(45.0))  # farther off the plane: not a gap in it
 _CELLS_PER_GAP = 2
 _SECTORS = 6  # ... and on it, the neighbours compete in 60-degree sectors
@@ -80,13 +79,13 @@ def _gaps_py(pts: F64, max_gap: float, out: F64) -> None:
     skey = key[order]
     near = np.empty(27)
     m2 = max_gap * max_gap
-    best_d = np.empty(_K_NORMAL)
-    best_j = np.empty(_K_NORMAL, np.int64)
+    mom = np.empty(10)  # count, sums of x, y, z, sums of xx, xy, xz, yy, yz, zz (offsets)
     for i in range(n):
         for b in range(27):
             near[b] = math.inf
-        for k in range(_K_NORMAL):
-            best_d[k], best_j[k] = math.inf, -1
+        for a in range(10):
+            mom[a] = 0.0
+        _moments(mom, 0.0, 0.0, 0.0)  # p_i itself
         ix, iy, iz = cell[i, 0], cell[i, 1], cell[i, 2]
         for cz in range(max(iz - _CELLS_PER_GAP, 0), min(iz + _CELLS_PER_GAP + 1, dims[2])):
             for cy in range(max(iy - _CELLS_PER_GAP, 0), min(iy + _CELLS_PER_GAP + 1, dims[1])):
@@ -101,8 +100,8 @@ def _gaps_py(pts: F64, max_gap: float, out: F64) -> None:
                         d2 = dx * dx + dy * dy + dz * dz
                         if d2 > m2 or d2 <= 0.0:
                             continue
-                        _keep_nearest(best_d, best_j, d2, j)
-        t, plane = _frame(pts, i, best_d, best_j)
+                        _moments(mom, dx, dy, dz)
+        t, plane = _frame(mom)
         for cz in range(max(iz - _CELLS_PER_GAP, 0), min(iz + _CELLS_PER_GAP + 1, dims[2])):
             for cy in range(max(iy - _CELLS_PER_GAP, 0), min(iy + _CELLS_PER_GAP + 1, dims[1])):
                 for cx in range(max(ix - _CELLS_PER_GAP, 0), min(ix + _CELLS_PER_GAP + 1, dims[0])):
@@ -132,40 +131,32 @@ def _gaps_py(pts: F64, max_gap: float, out: F64) -> None:
         out[i] = gap if gap > 0.0 else max_gap
 
 
-def _keep_nearest_py(best_d: F64, best_j: I64, d2: float, j: int) -> None:
-    """Insert (d2, j) into the ascending list of the nearest so far (ties: lower index)."""
-    k = best_d.shape[0] - 1
-    if d2 > best_d[k] or (d2 == best_d[k] and j >= best_j[k] >= 0):
-        return
-    while k > 0 and (d2 < best_d[k - 1] or (d2 == best_d[k - 1] and j < best_j[k - 1])):
-        best_d[k], best_j[k] = best_d[k - 1], best_j[k - 1]
-        k -= 1
-    best_d[k], best_j[k] = d2, j
+def _moments_py(mom: F64, x: float, y: float, z: float) -> None:
+    mom[0] += 1.0
+    mom[1] += x
+    mom[2] += y
+    mom[3] += z
+    mom[4] += x * x
+    mom[5] += x * y
+    mom[6] += x * z
+    mom[7] += y * y
+    mom[8] += y * z
+    mom[9] += z * z
 
 
-def _frame_py(pts: F64, i: int, best_d: F64, best_j: I64) -> tuple[F64, bool]:
+def _frame_py(mom: F64) -> tuple[F64, bool]:
     """The principal axes (columns, least first: the normal, then the tangent plane's) of p_i
-    and its nearest neighbours, and whether they span a plane (the middle eigenvalue at least
-    ``_PLANE_RATIO`` of the largest)."""
-    cov = np.zeros((3, 3))
-    mean = np.zeros(3)
-    m = 1
-    for k in range(3):
-        mean[k] = pts[i, k]
-    for q in range(best_j.shape[0]):
-        if best_j[q] >= 0:
-            m += 1
-            for k in range(3):
-                mean[k] += pts[best_j[q], k]
-    for k in range(3):
-        mean[k] /= m
-    for q in range(-1, best_j.shape[0]):
-        j = i if q < 0 else best_j[q]
-        if j < 0:
-            continue
-        for a in range(3):
-            for b in range(3):
-                cov[a, b] += (pts[j, a] - mean[a]) * (pts[j, b] - mean[b])
+    and its neighbours within max_gap, and whether they span a plane (the middle eigenvalue at
+    least ``_PLANE_RATIO`` of the largest)."""
+    m = mom[0]
+    mx, my, mz = mom[1] / m, mom[2] / m, mom[3] / m
+    cov = np.empty((3, 3))
+    cov[0, 0] = mom[4] / m - mx * mx
+    cov[0, 1] = cov[1, 0] = mom[5] / m - mx * my
+    cov[0, 2] = cov[2, 0] = mom[6] / m - mx * mz
+    cov[1, 1] = mom[7] / m - my * my
+    cov[1, 2] = cov[2, 1] = mom[8] / m - my * mz
+    cov[2, 2] = mom[9] / m - mz * mz
     w, v = np.linalg.eigh(cov)
     return v, m >= 4 and w[2] > 0.0 and w[1] >= _PLANE_RATIO * w[2]
 
@@ -177,7 +168,7 @@ def _sector_py(u: float, v: float) -> int:
 
 
 _bin = _jit(_bin_py)
-_keep_nearest = _jit(_keep_nearest_py)
+_moments = _jit(_moments_py)
 _frame = _jit(_frame_py)
 _sector = _jit(_sector_py)
 _gaps = _jit(_gaps_py)
@@ -204,13 +195,12 @@ def sampling_gap_brute(points_m: F64, max_gap_m: float) -> F64:
         if not np.any(keep):
             out[i] = max_gap_m
             continue
-        near_j = np.flatnonzero(keep)
-        near_j = near_j[np.lexsort((near_j, d[near_j] ** 2))][:_K_NORMAL]
         u = off[keep] / d[keep, None]
-        if len(near_j) >= 3:
-            nb = np.vstack([pts[i], pts[near_j]])
-            w, v = np.linalg.eigh((nb - nb.mean(axis=0)).T @ (nb - nb.mean(axis=0)))
-            plane = bool(w[1] >= _PLANE_RATIO * w[2] and w[2] > 0.0)
+        nb = np.vstack([np.zeros(3), off[keep]])
+        if len(nb) >= 4:
+            c = nb - nb.mean(axis=0)
+            w, v = np.linalg.eigh(c.T @ c / len(nb))
+            plane = bool(w[2] > 0.0 and w[1] >= _PLANE_RATIO * w[2])
         else:
             plane = False
         dk = d[keep]
