@@ -13,6 +13,7 @@ import numpy as np
 
 from rigconsole.clock import Clock, MonotonicClock, ScaledClock
 from rigconsole.collision import CapsuleModel, WorldHolder, WorldSettings
+from rigconsole.collision.scene import StaticScene
 from rigconsole.config import ConsoleConfig
 from rigconsole.control.commands import Mode
 from rigconsole.control.lease import ControlLease
@@ -49,8 +50,12 @@ class RigService:
         self.kin = ArmKinematics(cfg.arm)
         self.capsules = CapsuleModel(cfg.arm, self.kin)
         g = cfg.guard
-        # the planner's and the 3D view's copy of the map (the core keeps the guard's own)
-        self.world = WorldHolder(WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m))
+        # the planner's and the 3D view's copy of the map (the core keeps the guard's own);
+        # the known geometry (guard.scene) is part of both from start-up
+        scene = StaticScene.from_primitives(g.scene)
+        self.world = WorldHolder(
+            WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m, scene=scene)
+        )
         self.core = CoreClient(cfg, self._core_event)
         # one operator connection commands at a time (control/lease.py; /ws/teleop)
         self.lease = ControlLease(
@@ -195,6 +200,10 @@ class RigService:
 
     def set_override(self, active: bool, role: str) -> None:
         self.core.call("set_override", active=active, by=role, sync_state=True)
+
+    def set_unmapped(self, active: bool, role: str) -> None:
+        """The held acknowledgement of motion without a scanned map (control/guard.py)."""
+        self.core.call("set_unmapped", active=active, by=role, sync_state=True)
 
     def stop(self, role: str) -> None:
         self.command_stop("api")

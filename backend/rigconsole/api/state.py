@@ -8,6 +8,7 @@ import math
 import time
 from typing import Any, TypeVar
 
+import numpy as np
 from pydantic import BaseModel
 
 from rigconsole.api.state_schema import (
@@ -26,6 +27,7 @@ from rigconsole.api.state_schema import (
     SimState,
     VideoStats,
 )
+from rigconsole.collision.gaps import sampling_gap_m
 from rigconsole.core.state import CoreState
 from rigconsole.rig import RigService
 
@@ -53,6 +55,7 @@ def guard_state(rig: RigService, core: CoreState) -> GuardState:
             margin_m=rig.cfg.guard.base_margin_m,
             override=False,
             no_map=core.world_points == 0,
+            uncertainty_m=0.0,
         )
     out = dict(report.__dict__)
     out["status"] = report.status.value
@@ -60,6 +63,25 @@ def guard_state(rig: RigService, core: CoreState) -> GuardState:
     out["closest_point_m"] = list(report.closest_point_m) if report.closest_point_m else None
     out["base_margin_m"] = rig.cfg.guard.base_margin_m
     return GuardState.model_validate(out)
+
+
+def guard_explained(rig: RigService, core: CoreState) -> GuardState:
+    """:func:`guard_state` and the map around the closest map point: its point spacing (the
+    local sampling gap, collision/gaps.py), measured now from the points within reach (the
+    web process's copy of the map: the same points the core guards against)."""
+    out = guard_state(rig, core)
+    spacing: float | None = None
+    point = out.closest_point_m
+    world = rig.world.current()
+    if out.obstacle == "point" and point is not None and world.n_points:
+        gap_m = rig.cfg.guard.map_max_gap_m
+        pts = world.points_m
+        near = np.linalg.norm(pts - np.asarray(point), axis=1) <= 2 * gap_m
+        local = pts[near]
+        if len(local):
+            i = int(np.argmin(np.linalg.norm(local - np.asarray(point), axis=1)))
+            spacing = float(sampling_gap_m(local, gap_m)[i])
+    return out.model_copy(update={"point_spacing_m": spacing})
 
 
 def core_info(rig: RigService, core: CoreState) -> CoreInfo:

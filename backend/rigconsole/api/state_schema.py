@@ -87,6 +87,12 @@ class GuardState(_Out):
     stops: int | None = None
     reason: str | None = None
     base_margin_m: float | None = None
+    uncertainty_m: float = Field(
+        0.0, description="the map's uncertainty at the closest point, kept on top of the margin, m"
+    )
+    point_spacing_m: float | None = Field(
+        None, description="the map's point spacing around the closest point (GET /api/guard), m"
+    )
 
 
 class ScanProgress(_Out):

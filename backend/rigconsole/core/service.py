@@ -23,6 +23,7 @@ import numpy as np
 from rigconsole.clock import Clock
 from rigconsole.collision import CapsuleModel, WorldHolder, WorldSettings
 from rigconsole.collision import world as collision_world
+from rigconsole.collision.scene import StaticScene
 from rigconsole.config import ConsoleConfig
 from rigconsole.control.commands import (
     Mode,
@@ -69,7 +70,10 @@ class CoreService:
         self.kin = ArmKinematics(cfg.arm)
         self.capsules = CapsuleModel(cfg.arm, self.kin)
         g = cfg.guard
-        self.world = WorldHolder(WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m))
+        scene = StaticScene.from_primitives(g.scene)  # known geometry, guarded from start-up
+        self.world = WorldHolder(
+            WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m, scene=scene)
+        )
         self.guard = CollisionGuard(g, self.capsules, self.world, clock)
         self.guard.add_listener(lambda kind, msg, data: post_event(kind, msg, data, ""))
         self.arbiter = MotionArbiter()
@@ -170,6 +174,7 @@ class CoreService:
             return
         done = self._plan_progress() if progress is None else progress
         self._plan = PlanRun(plan.id, status, done, reason)
+        self.guard.set_unmapped_line(None)
         self.arbiter.end_plan(plan.id)
         self.post_event(f"plan_{status}", f"plan {plan.id} {status}" + (f": {reason}" if reason
                         else ""), {"id": plan.id}, "")  # fmt: skip
@@ -252,6 +257,7 @@ class CoreService:
             "set_speed_level": self.loop.set_speed_level,
             "gripper": self.gripper,
             "set_override": self.set_override,
+            "set_unmapped": self.set_unmapped,
             "execute": self.execute,
             "begin_scan": self.begin_scan,
             "end_scan": self.end_scan,
@@ -324,10 +330,25 @@ class CoreService:
             self._check(Action.OVERRIDE, by)
         self.guard.set_override(active, by=by)
 
-    def execute(self, q_rad: np.ndarray[Any, Any], plan_id: int) -> None:
+    def set_unmapped(self, active: bool, by: str) -> None:
+        """The held acknowledgement of motion without a scanned map (control/guard.py)."""
+        if active:
+            self._check(Action.OVERRIDE, by)
+        self.guard.set_unmapped(active, by=by)
+
+    def execute(
+        self,
+        q_rad: np.ndarray[Any, Any],
+        plan_id: int,
+        unmapped_line: tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]] | None = None,
+    ) -> None:
         """Follow a planned trajectory (K, 5); the arbiter holds the ``plan`` phase until it
-        completes, is replaced by another command, or the guard stops it."""
+        completes, is replaced by another command, or the guard stops it. ``unmapped_line``:
+        with no map, the start-up line to a safe pose that the guard allows (control/guard.py),
+        for this plan only."""
         self.arbiter.begin_plan(plan_id, self.flags())
+        if unmapped_line is not None:
+            self.guard.set_unmapped_line(*unmapped_line)
         cmd = self.loop.command_trajectory(q_rad, plan_id=plan_id)
         self._plan_cmd, self._plan_tick = cmd, self.loop.snapshot().tick
         self._plan = PlanRun(plan_id, "executing", 0.0, "")
@@ -347,9 +368,18 @@ class CoreService:
     def end_scan(self, scan_id: int) -> None:
         self.arbiter.end_scan(scan_id)
 
-    def set_map(self, points_m: np.ndarray[Any, Any], map_id: str) -> None:
-        """The guard's copy of the active map; built off the servo thread, swapped in."""
-        self.world.rebuild_async(np.asarray(points_m, dtype=np.float64), map_id=map_id)
+    def set_map(
+        self,
+        points_m: np.ndarray[Any, Any],
+        map_id: str,
+        inflation_m: np.ndarray[Any, Any] | None = None,
+    ) -> None:
+        """The guard's copy of the active map and each point's uncertainty (the inflation
+        kept on top of the margin, mapping/uncertainty.py); built off the servo thread,
+        swapped in."""
+        self.world.rebuild_async(
+            np.asarray(points_m, dtype=np.float64), map_id=map_id, inflation_m=inflation_m
+        )
 
     def ptu_move(self, pan_rad: float, tilt_rad: float, source: str) -> tuple[float, float]:
         self._check(Action.PTU, source)

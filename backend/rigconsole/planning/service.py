@@ -176,6 +176,8 @@ class PlanService:
             rng=rng,
             goal_label=goal.label,
             kin=rig.kin,
+            safe_without_map=goal.pose is not None
+            and goal.pose in rig.cfg.guard.safe_without_map_poses,
         )
         ptu = ptu_goal(goal, rig.kin, planned.q_goal_rad, rig.cfg.arm.ptu_mount, rig.ptu_limits_rad)
         checker = StateChecker(
@@ -183,6 +185,7 @@ class PlanService:
         )
         summary = self._summary(planned, checker, world.version, world.map_id, world.n_points)
         summary["goal"] = goal.as_dict()
+        summary["unmapped_line"] = world.n_points == 0  # the start-up line to a safe pose
         summary["ptu_goal_rad"] = list(ptu) if ptu else None
         wps = [[float(v) for v in q] for q in planned.waypoints_rad]
         plan_id = self.store.add(role, "planned", goal.as_dict(), summary, wps)
@@ -277,7 +280,11 @@ class PlanService:
         self._check_fresh(entry)
         # the core's arbiter decides (homed, no scan, no other plan); the trajectory first, so
         # a refusal leaves the PTU where it is
-        rig.core.call("execute", q_rad=entry.planned.timed.q_rad, plan_id=plan_id, sync_state=True)
+        # no map: the guard allows only this plan's line to a safe pose (control/guard.py)
+        line = (entry.planned.q_start_rad, entry.planned.q_goal_rad)
+        rig.core.call("execute", q_rad=entry.planned.timed.q_rad, plan_id=plan_id,
+                      unmapped_line=line if entry.summary.get("unmapped_line") else None,
+                      sync_state=True)  # fmt: skip
         if entry.ptu_rad is not None:
             rig.ptu_move(*entry.ptu_rad, source=f"plan:{plan_id}")
         entry.status = "executing"
