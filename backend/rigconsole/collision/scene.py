@@ -242,23 +242,6 @@ class StaticScene:
         _scene_clearance(self.params, p0, p1, radius, use, out, where)
         return self._result(out[:n_caps], out[n_caps:], where, p0, p1)
 
-    def clearance_reference(
-        self, p0_m: F64, p1_m: F64, radius_m: F64, mask: Bools | None = None
-    ) -> ClearanceResult:
-        """The same through the simulator's analytic world (sim/world.py), for the tests."""
-        from rigconsole.config import WorldConfig
-        from rigconsole.sim.world import SimWorld
-
-        p0, p1, radius, use = _prepared(p0_m, p1_m, radius_m, mask)
-        per = np.full(len(radius), np.inf)
-        if self.n_primitives and np.any(use):
-            sim = SimWorld(WorldConfig(primitives=list(self.primitives)))
-            per[use] = sim.capsule_clearance(p0[use], p1[use], radius[use])
-        cap = int(np.argmin(per)) if len(per) else -1
-        if cap < 0 or not math.isfinite(per[cap]):
-            return ClearanceResult(math.inf, -1, None, per, "none", False, math.inf)
-        return ClearanceResult(float(per[cap]), cap, None, per, "scene", False, math.inf)
-
     def clear_batch(
         self, p0_m: F64, p1_m: F64, radius_m: F64, margin_m: float, mask: Bools | None = None
     ) -> Bools:

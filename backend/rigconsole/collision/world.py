@@ -159,8 +159,9 @@ class CollisionWorld:
         *,
         horizon_m: float = math.inf,
     ) -> ClearanceResult:
-        """The reference: every point against every segment (slow; tests and benchmarks); the
-        scene through its own reference (:meth:`StaticScene.clearance_reference`)."""
+        """The reference: every point against every segment (slow; tests and benchmarks). The
+        scene's exact primitives join through their own kernel, which the tests hold equal
+        to the simulator's analytic world (tests/unit/test_collision_scene.py)."""
         res = clearance_brute(
             self.grid.points_m,
             p0_m,
@@ -173,7 +174,7 @@ class CollisionWorld:
         )
         if self.scene.n_primitives == 0:
             return res
-        ref = self.scene.clearance_reference(p0_m, p1_m, radius_m, mask)
+        ref = self.scene.clearance(p0_m, p1_m, radius_m, mask)
         return combine_results(res, ref, horizon_m)
 
 
