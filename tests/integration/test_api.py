@@ -151,6 +151,8 @@ def test_rest_jog_moves_the_joint_and_ends_by_itself(homed: TestClient) -> None:
     # 0.4 s at half of 0.6 rad/s, under the no-map speed cap: about 0.03 rad, then it stops
     assert 0.01 < q1[0] - q0[0] < 0.2
     assert q1[1:] == pytest.approx(q0[1:], abs=1e-6)
+    # release it: the acknowledgement is the operator's, held, never left behind
+    assert homed.put("/api/guard/unmapped", headers=OP, json={"active": False}).status_code == 200
 
 
 def test_goto_refuses_unknown_poses_and_out_of_limit_joints(homed: TestClient) -> None:
@@ -265,11 +267,12 @@ def test_a_silent_ptu_is_a_503_the_rig_stays_safe_and_the_driver_recovers(
 def test_without_a_map_the_guard_says_no_map_and_a_jog_waits_for_the_acknowledgement(
     homed: TestClient,
 ) -> None:
-    q0 = state(homed)["robot"]["q_rad"]
+    # the setpoint (what the arm is commanded to): the measured joints may still be settling
+    q0 = state(homed)["robot"]["setpoint_q_rad"]
     jog = {"mode": "joint", "velocity": [0.5, 0, 0, 0, 0], "duration_s": 0.3}
     assert homed.post("/api/robot/jog", headers=OP, json=jog).status_code == 200
     wait_for(lambda: state(homed)["robot"]["status"] == "idle")
-    assert state(homed)["robot"]["q_rad"] == pytest.approx(q0, abs=1e-6)
+    assert state(homed)["robot"]["setpoint_q_rad"] == pytest.approx(q0, abs=1e-9)
     guard = homed.get("/api/guard", headers=SUP).json()
     assert guard["status"] == "no_map" and guard["no_map"] and not guard["unmapped"]
     assert "uncertainty_m" in guard and "point_spacing_m" in guard
