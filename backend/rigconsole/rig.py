@@ -137,6 +137,19 @@ class RigService:
 
         return SimScene(world, self.capsules, head_pose)
 
+    def set_map(
+        self, points_m: F64, map_id: str, inflation_m: F64 | None = None, *, wait: bool = False
+    ) -> None:
+        """The active map to both copies: the core's (the guard's) and the web process's (the
+        planner's and the 3D view's), each built off its control thread. ``wait``: return
+        once the web copy is built (tests, scripted scenarios)."""
+        if wait:
+            self.world.rebuild(points_m, map_id=map_id, inflation_m=inflation_m)
+        else:
+            self.world.rebuild_async(points_m, map_id=map_id, inflation_m=inflation_m)
+        self.core.call("set_map", points_m=points_m, map_id=map_id, inflation_m=inflation_m,
+                       reply_timeout_s=30.0)  # fmt: skip
+
     def ptu_port(self, source: str) -> CorePtu:
         return CorePtu(self.core, source)
 

@@ -12,7 +12,7 @@ from typing import Any
 import httpx
 import pytest
 
-from support.app import OP, OPERATOR, SUPERVISOR, settings, wait_for
+from support.app import OP, OPERATOR, SUPERVISOR, acknowledge_unmapped, settings, wait_for
 from support.browser import artifacts_dir, chromium, live_server
 
 pytestmark = pytest.mark.browser
@@ -94,6 +94,7 @@ def test_deadman_and_stick_drive_the_arm_in_both_modes_and_release_stops(
     server: str, browser: Any
 ) -> None:
     http = api(server)
+    acknowledge_unmapped(http)  # no map yet: the operator holds the acknowledgement
     page = open_console(browser, server)
     try:
         page.wait_for_function("window.__console.ui.lease.you_hold === true")
@@ -132,6 +133,7 @@ def test_deadman_and_stick_drive_the_arm_in_both_modes_and_release_stops(
 
 def test_closing_the_page_stops_the_arm_and_passes_the_lease(server: str, browser: Any) -> None:
     http = api(server)
+    acknowledge_unmapped(http)
     a = open_console(browser, server, label="alice")
     b = open_console(browser, server, label="bob")
     try:
@@ -186,6 +188,7 @@ def test_supervisor_page_shows_state_but_cannot_command(server: str, browser: An
 
 def test_main_scan_button_starts_a_scan(server: str, browser: Any) -> None:
     http = api(server)
+    acknowledge_unmapped(http)  # no map yet: the operator holds the acknowledgement
     page = open_console(browser, server)
     try:
         page.wait_for_function("window.__console.ui.lease.you_hold === true")

@@ -48,7 +48,7 @@ def test_headless_chromium_renders_arm_and_cloud_and_follows_the_arm(tmp_path: P
         rig, viz = app.state.rig, app.state.viz
         rng = np.random.default_rng(0)
         cloud = rig.sim_world.sample_surface_points(0.015, (0.2, -0.6, 0.01), (0.8, 0.6, 0.9), rng)
-        rig.world.rebuild(cloud, map_id="browser-test")
+        rig.set_map(cloud, "browser-test", wait=True)
         _ready_arm(base)
         with chromium() as ctx:
             page = ctx.new_page()

@@ -95,6 +95,8 @@ def test_a_frozen_web_process_stops_the_arm_like_a_lost_link(served: Served) -> 
     core = served.state()["core"]
     reader = SeqlockReader(core["shm_name"])
     try:
+        # no map yet: the operator holds the acknowledgement (control/guard.py)
+        assert served.http.put("/api/guard/unmapped", json={"active": True}).status_code == 200
         jog = {"mode": "joint", "velocity": [0.6, 0, 0, 0, 0], "duration_s": 1.0}
         assert served.http.post("/api/robot/jog", json=jog).status_code == 200
         deadline = time.monotonic() + 2.0

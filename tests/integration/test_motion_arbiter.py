@@ -106,7 +106,8 @@ def test_a_scan_refuses_every_motion_source_with_one_reason(client: TestClient) 
 
 def test_a_plan_refuses_other_plans_scans_and_homing_with_one_reason(client: TestClient) -> None:
     assert client.put("/api/robot/speed", headers=OP, json={"level": 0}).status_code == 200
-    plan = client.post("/api/plans", headers=OP, json=FAR)
+    # no map: the start-up line to a safe pose is the plan that may run (guard.toml)
+    plan = client.post("/api/plans", headers=OP, json={"pose": "scan"})
     assert plan.status_code == 201, plan.json()
     assert client.post(f"/api/plans/{plan.json()['id']}/execute", headers=OP).status_code == 202
     wait_for(lambda: _state(client)["robot"]["phase"] == "plan", timeout_s=5)

@@ -39,7 +39,7 @@ def _load_map(c: TestClient, extra: np.ndarray | None = None) -> None:
     pts = scene_points("wall_pipe", 0.01, np.random.default_rng(0))
     if extra is not None:
         pts = np.vstack([pts, extra])
-    _rig(c).world.rebuild(pts, map_id=MAP_ID)
+    _rig(c).set_map(pts, MAP_ID, wait=True)  # the guard's copy (core) and the planner's
 
 
 def _state(c: TestClient) -> dict[str, Any]:

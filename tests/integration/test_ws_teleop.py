@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from support.app import OP, OPERATOR, SUP, SUPERVISOR, console, home, wait_for
+from support.app import OP, OPERATOR, SUP, SUPERVISOR, acknowledge_unmapped, console, home, wait_for
 
 
 @pytest.fixture(scope="module")
@@ -84,6 +84,7 @@ def test_malformed_messages_get_errors_and_the_connection_stays_up(client: TestC
 
 
 def test_streamed_commands_move_the_arm_and_the_state_shows_it(client: TestClient) -> None:
+    acknowledge_unmapped(client)  # no map yet: the operator holds the acknowledgement
     with connect(client, label="driver") as ws:
         c = Conn(ws)
         q0 = c.next("state")["state"]["robot"]["q_rad"][0]
@@ -156,6 +157,7 @@ def test_ptu_targets_from_head_tracking_are_applied_within_limits(client: TestCl
 
 
 def test_disconnects_and_watchdog_stops_are_logged_events(client: TestClient) -> None:
+    acknowledge_unmapped(client)
     with connect(client, label="carol") as ws:
         c = Conn(ws)
         for _ in range(5):

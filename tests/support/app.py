@@ -53,3 +53,14 @@ def home(client: TestClient) -> None:
     assert client.post("/api/robot/home", headers=OP).status_code == 202
     wait_for(lambda: client.get("/api/state", headers=OP).json()["robot"]["homed"])
     wait_for(lambda: client.get("/api/state", headers=OP).json()["robot"]["busy"] is None)
+
+
+UNMAPPED = {"active": True}
+
+
+def acknowledge_unmapped(client) -> None:  # type: ignore[no-untyped-def]
+    """The operator's held acknowledgement of motion with no scanned map (control/guard.py):
+    tests that drive the arm before any scan hold it, as an operator would; it lapses after
+    guard.unmapped_timeout_s unless sent again."""
+    r = client.put("/api/guard/unmapped", headers=OP, json=UNMAPPED)
+    assert r.status_code == 200, r.text

@@ -71,6 +71,7 @@ class Pad:
 
 def setup() -> tuple[Guarded, TeleopSession, Pad]:
     g = make_guarded(None)
+    g.guard.set_unmapped(True, by="test")  # no map: the operator's held acknowledgement
     s = TeleopSession(rig_for(g), Role.OPERATOR, "alice")
     s.open()
     return g, s, Pad()

@@ -318,9 +318,7 @@ class ScanService:
         points, inflation_m = self._map_with_uncertainty(ids)
         self.map_ids = ids
         map_id = "scans:" + ",".join(map(str, ids))
-        self.rig.world.rebuild_async(points, map_id=map_id, inflation_m=inflation_m)
-        self.rig.core.call("set_map", points_m=points, map_id=map_id, inflation_m=inflation_m,
-                           reply_timeout_s=30.0)  # fmt: skip
+        self.rig.set_map(points, map_id, inflation_m)
         return {
             "scan_ids": ids,
             "point_count": int(points.shape[0]),
