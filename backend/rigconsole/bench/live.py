@@ -26,7 +26,7 @@ def free_port() -> int:
 
 @contextlib.contextmanager
 def live_server(
-    settings: Settings, *, timeout_s: float = 60.0, log_file: Path | None = None
+    settings: Settings, *, timeout_s: float = 180.0, log_file: Path | None = None
 ) -> Iterator[tuple[str, Any]]:
     """Run the console with uvicorn on 127.0.0.1 in a thread; yields (base_url, app).
 

@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rigconsole.collision import CapsuleModel, CollisionWorld
+from rigconsole.config import ConsoleConfig
 from rigconsole.control.servo import ServoParams
 from rigconsole.core.arbiter import require_plannable
 from rigconsole.core.state import PlanRun
@@ -93,17 +95,7 @@ class PlanService:
         self._worker.shutdown(wait=False, cancel_futures=True)
 
     def _warmup(self) -> None:
-        world = self.rig.world.current()
-        checker = StateChecker(
-            self.rig.cfg.arm,
-            self.rig.capsules,
-            world,
-            self._margins(),
-            self.rig.cfg.planning.edge_resolution_m,
-        )
-        checker.valid(np.zeros((2, 5)))
-        checker.self_clearance(np.zeros((1, 5)))
-        checker.edge_free(np.zeros(5), np.full(5, 0.01))  # the compiled whole-edge check
+        warm_planner(self.rig.cfg, self.rig.capsules, self.rig.world.current())
 
     def _margins(self) -> Margins:
         return margins_for(self.rig.cfg.guard, self.rig.cfg.planning)
@@ -381,3 +373,17 @@ class PlanService:
             "reason": entry.reason,
             "elapsed_s": self.rig.clock.now() - run.started_s if run else None,
         }
+
+
+def warm_planner(cfg: ConsoleConfig, capsules: CapsuleModel, world: CollisionWorld) -> None:
+    """Compile (or load from numba's cache) the planner's kernels."""
+    checker = StateChecker(
+        cfg.arm,
+        capsules,
+        world,
+        margins_for(cfg.guard, cfg.planning),
+        cfg.planning.edge_resolution_m,
+    )
+    checker.valid(np.zeros((2, 5)))
+    checker.self_clearance(np.zeros((1, 5)))
+    checker.edge_free(np.zeros(5), np.full(5, 0.01))  # the compiled whole-edge check
