@@ -40,6 +40,18 @@ def scan(client: TestClient, scan_id: int) -> dict[str, Any]:
     return r.json()  # type: ignore[no-any-return]
 
 
+def start_scan(c: TestClient, body: dict[str, Any]) -> int:
+    """POST /api/scans as a tester should: scans are rate limited (config/limits.toml), so a
+    429 is waited out for its Retry-After."""
+    for _ in range(20):
+        r = c.post("/api/scans", headers=OP, json=body)
+        if r.status_code != 429:
+            assert r.status_code == 202, r.json()
+            return int(r.json()["id"])
+        time.sleep(float(r.headers.get("Retry-After", "1")))
+    raise AssertionError("still rate limited")
+
+
 def finished(client: TestClient, scan_id: int, timeout_s: float = 30.0) -> dict[str, Any]:
     wait_for(lambda: scan(client, scan_id)["status"] != "running", timeout_s=timeout_s)
     return scan(client, scan_id)
@@ -112,7 +124,7 @@ def test_a_main_scan_runs_through_rest_holds_the_arm_and_feeds_the_guard(
 
 
 def test_scan_points_come_as_json_3dmapdata_and_ply(client: TestClient) -> None:
-    scan_id = client.post("/api/scans", headers=OP, json=SMALL).json()["id"]
+    scan_id = start_scan(client, SMALL)
     n = finished(client, scan_id)["point_count"]
     txt = client.get(f"/api/scans/{scan_id}/points?format=txt", headers=SUP)
     assert txt.status_code == 200 and int(txt.text.splitlines()[0]) == n
@@ -156,7 +168,7 @@ def test_a_local_scan_keeps_one_point_per_step_and_sensor(client: TestClient) ->
         client.put("/api/ptu", headers=OP, json={"pan_rad": 0.0, "tilt_rad": -0.1}).status_code
         == 200
     )
-    scan_id = client.post("/api/scans", headers=OP, json=body).json()["id"]
+    scan_id = start_scan(client, body)
     done = finished(client, scan_id)
     assert done["status"] == "complete", done["message"]
     assert done["reading_count"] == 5 * 3  # a 5 x 3 grid of steps
@@ -164,7 +176,7 @@ def test_a_local_scan_keeps_one_point_per_step_and_sensor(client: TestClient) ->
 
 
 def test_cancel_ends_the_scan_cancelled_with_its_points(client: TestClient) -> None:
-    scan_id = client.post("/api/scans", headers=OP, json=LONG).json()["id"]
+    scan_id = start_scan(client, LONG)
     wait_for(
         lambda: (
             scan(client, scan_id)["point_count"] > 10
@@ -184,7 +196,7 @@ def test_a_scan_fails_if_the_arm_is_moved_by_a_path_that_bypasses_the_refusal(
     client: TestClient,
 ) -> None:
     rig = client.app.state.rig  # type: ignore[attr-defined]
-    scan_id = client.post("/api/scans", headers=OP, json=LONG).json()["id"]
+    scan_id = start_scan(client, LONG)
     wait_for(
         lambda: (
             scan(client, scan_id)["point_count"] > 10
@@ -206,7 +218,7 @@ def test_a_ptu_fault_mid_scan_fails_the_scan_keeps_its_points_and_the_driver_rec
 ) -> None:
     rig = client.app.state.rig  # type: ignore[attr-defined]
     q_before = np.array(state(client)["robot"]["setpoint_q_rad"])
-    scan_id = client.post("/api/scans", headers=OP, json=LONG).json()["id"]
+    scan_id = start_scan(client, LONG)
     wait_for(
         lambda: (
             scan(client, scan_id)["point_count"] > 20
@@ -234,7 +246,7 @@ def test_a_ptu_fault_mid_scan_fails_the_scan_keeps_its_points_and_the_driver_rec
         rig.core.call("sim", action="ptu_silent", on=False)
     wait_for(lambda: state(client)["ptu"]["fault"] is None, timeout_s=15)
     settle(client)
-    again = client.post("/api/scans", headers=OP, json=SMALL).json()["id"]
+    again = start_scan(client, SMALL)
     assert finished(client, again)["status"] == "complete"
     kinds = [e["kind"] for e in client.get("/api/events?limit=1000", headers=OP).json()["events"]]
     assert "scan_failed" in kinds and "device_recovered" in kinds
