@@ -22,7 +22,7 @@ def pytest_sessionstart(session: object) -> None:
     from rigconsole.control.guard import CollisionGuard
     from rigconsole.control.servo import ServoParams, ServoState
     from rigconsole.kinematics.arm import ArmKinematics
-    from rigconsole.planning.service import warm_planner
+    from rigconsole.services.planner import warm_planner
 
     cfg = load_config()
     capsules = CapsuleModel(cfg.arm, ArmKinematics(cfg.arm))

@@ -24,11 +24,11 @@ from rigconsole.core.state import CoreState
 from rigconsole.errors import BadRequest
 from rigconsole.hardware.protocols import F64
 from rigconsole.kinematics.arm import ArmKinematics
-from rigconsole.kinematics.head import base2head
-from rigconsole.mapping.scanner import ScanService
+from rigconsole.kinematics.head import pose_base_head
 from rigconsole.mapping.sensors import Calibration
 from rigconsole.planning.goals import Goal
-from rigconsole.planning.service import PlanService
+from rigconsole.services.planner import PlanService
+from rigconsole.services.scanner import ScanService
 from rigconsole.sim.world import SimWorld
 from rigconsole.storage.db import EventLog
 from rigconsole.storage.scans import ScanStore
@@ -133,7 +133,7 @@ class RigService:
             state = self.core.state()
             q = np.asarray(state.loop.measured_q_rad, dtype=np.float64)
             pan, tilt = state.sim.ptu_true_rad if state.sim is not None else state.ptu.value
-            return base2head(self.kin, q, pan, tilt, self.cfg.arm.ptu_mount), q
+            return pose_base_head(self.kin, q, pan, tilt, self.cfg.arm.ptu_mount), q
 
         return SimScene(world, self.capsules, head_pose)
 
@@ -195,7 +195,7 @@ class RigService:
         return got
 
     def goto(self, q_goal_rad: np.ndarray[Any, Any], label: str, role: str) -> dict[str, Any]:
-        """Plan, then execute (planning/service.py): a collision-free path, under the guard.
+        """Plan, then execute (services/planner.py): a collision-free path, under the guard.
         ``label`` names a pose when the goal is one. Returns the plan's summary."""
         try:
             self.kin.check_limits(q_goal_rad)

@@ -11,7 +11,7 @@ import pytest
 from rigconsole.clock import ManualClock
 from rigconsole.config import Primitive, PtuMount, WorldConfig, load_config
 from rigconsole.kinematics.arm import ArmKinematics
-from rigconsole.kinematics.head import base2head, link3_to_head
+from rigconsole.kinematics.head import pose_base_head, pose_link3_head
 from rigconsole.mapping.sensors import Calibration
 from rigconsole.sim.range_sensor import (
     DATASHEET_M,
@@ -209,7 +209,7 @@ def test_noise_is_gaussian_with_the_configured_sigma_and_reproducible() -> None:
 # ---- the head frame the sensors look from --------------------------------------------------------
 def test_head_looks_along_the_forearm_at_zero_pan_and_tilt() -> None:
     mount = PtuMount()
-    T = link3_to_head(0.0, 0.0, mount)
+    T = pose_link3_head(0.0, 0.0, mount)
     np.testing.assert_allclose(T[:3, 0], [1, 0, 0], atol=1e-12)  # forward = +x3
     np.testing.assert_allclose(T[:3, 2], mount.pan_axis_link3, atol=1e-12)  # up = pan axis
     np.testing.assert_allclose(T[:3, 3], mount.origin_link3_m)
@@ -219,18 +219,18 @@ def test_head_looks_along_the_forearm_at_zero_pan_and_tilt() -> None:
 
 def test_positive_pan_turns_left_and_positive_tilt_looks_up() -> None:
     mount = PtuMount()
-    left = link3_to_head(0.0, 0.0, mount)[:3, 1]
-    up = link3_to_head(0.0, 0.0, mount)[:3, 2]
-    np.testing.assert_allclose(link3_to_head(math.pi / 2, 0.0, mount)[:3, 0], left, atol=1e-12)
-    np.testing.assert_allclose(link3_to_head(0.0, math.pi / 2, mount)[:3, 0], up, atol=1e-12)
+    left = pose_link3_head(0.0, 0.0, mount)[:3, 1]
+    up = pose_link3_head(0.0, 0.0, mount)[:3, 2]
+    np.testing.assert_allclose(pose_link3_head(math.pi / 2, 0.0, mount)[:3, 0], left, atol=1e-12)
+    np.testing.assert_allclose(pose_link3_head(0.0, math.pi / 2, mount)[:3, 0], up, atol=1e-12)
 
 
 def test_at_the_scan_pose_the_head_is_level_and_sensors_look_outwards() -> None:
     cfg = load_config()
     kin = ArmKinematics(cfg.arm)
     q = np.array(cfg.arm.named_poses["scan"])
-    T = base2head(kin, q, 0.0, 0.0, cfg.arm.ptu_mount)
-    np.testing.assert_allclose(T, kin.frames(q)[3] @ link3_to_head(0, 0, cfg.arm.ptu_mount))
+    T = pose_base_head(kin, q, 0.0, 0.0, cfg.arm.ptu_mount)
+    np.testing.assert_allclose(T, kin.frames(q)[3] @ pose_link3_head(0, 0, cfg.arm.ptu_mount))
     np.testing.assert_allclose(T[:3, :3], np.eye(3), atol=1e-9)  # forearm level: x out, z up
     origin, direction = sensor_ray_in_base(T, cfg.rig.range.sensors[0].offset_head_m)
     np.testing.assert_allclose(direction, [1, 0, 0], atol=1e-9)

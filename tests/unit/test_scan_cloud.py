@@ -11,13 +11,13 @@ import pytest
 
 from rigconsole.config import load_config
 from rigconsole.kinematics.arm import ArmKinematics
-from rigconsole.kinematics.head import base2head, head_point_to_base
+from rigconsole.kinematics.head import head_point_to_base, pose_base_head
 from rigconsole.mapping.cloud import (
     Cloud,
-    base2ptu,
     cross_mask,
     filter_cloud,
     points_in_ptu,
+    pose_base_ptu,
     radius_outlier_mask,
     to_base,
     veiling_mask,
@@ -40,7 +40,7 @@ OFFSET = (0.03, 0.045, -0.03)
 
 
 def point(q: list[float], pan: float, tilt: float, d: float) -> np.ndarray:  # type: ignore[type-arg]
-    T = base2ptu(KIN, np.array(q), MOUNT)
+    T = pose_base_ptu(KIN, np.array(q), MOUNT)
     return to_base(T, points_in_ptu(np.array([pan]), np.array([tilt]), np.array([d]), OFFSET))[0]
 
 
@@ -63,7 +63,7 @@ def test_frames_agree_with_the_simulated_heads_pose_at_any_arm_pose() -> None:
     for _ in range(20):
         q = rng.uniform(KIN.q_min_rad, KIN.q_max_rad)
         pan, tilt, d = rng.uniform(-2.7, 2.7), rng.uniform(-0.8, 0.5), rng.uniform(0.1, 0.8)
-        head = base2head(KIN, q, pan, tilt, MOUNT)
+        head = pose_base_head(KIN, q, pan, tilt, MOUNT)
         expect = head_point_to_base(head, np.array(OFFSET) + np.array([d, 0.0, 0.0]))
         assert point(list(q), pan, tilt, d) == pytest.approx(expect, abs=1e-12)
 

@@ -15,7 +15,7 @@ from rigconsole.clock import ManualClock
 from rigconsole.config import ConsoleConfig, load_config
 from rigconsole.core.registry import Devices, build_devices
 from rigconsole.kinematics.arm import ArmKinematics
-from rigconsole.mapping.cloud import base2ptu, readings_to_cloud
+from rigconsole.mapping.cloud import pose_base_ptu, readings_to_cloud
 from rigconsole.mapping.patterns import (
     SENSOR_PERIOD_S,
     Cancelled,
@@ -62,7 +62,7 @@ def bench() -> Iterator[Bench]:
 
 def cloud_of(b: Bench, log: ReadingLog) -> np.ndarray:  # type: ignore[type-arg]
     sensors = b.cfg.rig.range.sensors
-    T = base2ptu(ArmKinematics(b.cfg.arm), b.q_rad, b.cfg.arm.ptu_mount)
+    T = pose_base_ptu(ArmKinematics(b.cfg.arm), b.q_rad, b.cfg.arm.ptu_mount)
     cals = [Calibration.from_config(s) for s in sensors]
     return readings_to_cloud(
         log.arrays(), cals, [s.offset_head_m for s in sensors], T

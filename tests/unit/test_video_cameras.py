@@ -12,7 +12,7 @@ import numpy as np
 from rigconsole.clock import MonotonicClock
 from rigconsole.config import load_config
 from rigconsole.hardware.cameras import OpenCvStereoCamera
-from rigconsole.kinematics.head import base2head
+from rigconsole.kinematics.head import pose_base_head
 from rigconsole.sim.cameras import SimStereoCamera
 from rigconsole.sim.rig import SimRig
 
@@ -93,7 +93,7 @@ def _sim_camera(pan_tilt: list[float]) -> tuple[SimStereoCamera, SimRig]:
     q = np.array(cfg.arm.named_poses["scan"])
 
     def head_pose() -> tuple[np.ndarray, np.ndarray]:
-        return base2head(sim.kin, q, pan_tilt[0], pan_tilt[1], cfg.arm.ptu_mount), q
+        return pose_base_head(sim.kin, q, pan_tilt[0], pan_tilt[1], cfg.arm.ptu_mount), q
 
     cam = SimStereoCamera(
         sim.world,

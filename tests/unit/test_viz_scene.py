@@ -80,9 +80,9 @@ def test_capsule_poses_in_scene_match_guard_segments_for_random_configurations(
             link = server.scene.get_handle_by_name(f"/arm/link{CAPS.link[i]}")
             capsule = server.scene.get_handle_by_name(f"/arm/link{CAPS.link[i]}/{name}")
             assert link is not None and capsule is not None
-            base2capsule = _pose(link) @ _pose(capsule)  # the scene tree composes these
+            T_base_capsule = _pose(link) @ _pose(capsule)  # the scene tree composes these
             s0, s1 = segment_from_pose(
-                base2capsule[:3, 3], wxyz_from_matrix(base2capsule[:3, :3]), scene.lengths_m[i]
+                T_base_capsule[:3, 3], wxyz_from_matrix(T_base_capsule[:3, :3]), scene.lengths_m[i]
             )
             np.testing.assert_allclose(s0, p0[i], atol=1e-6)
             np.testing.assert_allclose(s1, p1[i], atol=1e-6)

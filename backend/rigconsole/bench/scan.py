@@ -27,12 +27,12 @@ from rigconsole.clock import ManualClock
 from rigconsole.config import ConsoleConfig, Primitive, WorldConfig, load_config
 from rigconsole.core.registry import build_devices
 from rigconsole.kinematics.arm import ArmKinematics
-from rigconsole.kinematics.head import base2head
+from rigconsole.kinematics.head import pose_base_head
 from rigconsole.mapping.cloud import (
     Cloud,
-    base2ptu,
     cross_mask,
     filter_cloud,
+    pose_base_ptu,
     readings_to_cloud,
     veiling_mask,
 )
@@ -98,7 +98,7 @@ class _Rig:
         self.cals = tuple(Calibration.from_config(s) for s in sensors)
         self.offsets = [s.offset_head_m for s in sensors]
         self.kin = ArmKinematics(cfg.arm)
-        self.T = base2ptu(self.kin, self.q_rad, cfg.arm.ptu_mount)
+        self.T = pose_base_ptu(self.kin, self.q_rad, cfg.arm.ptu_mount)
         self.io = ScanIO(
             self.devices.ptu,
             self.devices.ranges,
@@ -118,7 +118,7 @@ class _Rig:
         half = self.cfg.sim.range_beam_half_angle_rad
         origins, dirs = [], []
         for k, s in zip(cloud.reading, cloud.sensor, strict=True):
-            head = base2head(
+            head = pose_base_head(
                 self.kin,
                 self.q_rad,
                 float(readings.pan_rad[k]),

@@ -70,10 +70,10 @@ class CapsuleModel:
 
     def segments(self, q_rad: F64) -> tuple[F64, F64]:
         """Axis segments in the base frame: q (..., 5) -> (p0_m (..., C, 3), p1_m (..., C, 3))."""
-        base2frame = self._kin.frames(np.asarray(q_rad, dtype=np.float64))
-        base2cap = base2frame[..., self.link, :, :]  # (..., C, 4, 4)
-        R = base2cap[..., :3, :3]
-        t = base2cap[..., :3, 3]
+        T_base_frame = self._kin.frames(np.asarray(q_rad, dtype=np.float64))
+        T_base_cap = T_base_frame[..., self.link, :, :]  # (..., C, 4, 4)
+        R = T_base_cap[..., :3, :3]
+        t = T_base_cap[..., :3, 3]
         p0 = np.einsum("...ij,...j->...i", R, self.p0_link_m) + t
         p1 = np.einsum("...ij,...j->...i", R, self.p1_link_m) + t
         return np.ascontiguousarray(p0), np.ascontiguousarray(p1)

@@ -66,7 +66,7 @@ class ArmKinematics:
 
     # ---- forward -------------------------------------------------------------------------
     def frames(self, q_rad: F64) -> F64:
-        """base2frame_i for i = 0..5 (0 = base, 5 = TCP): q (..., 5) -> (..., 6, 4, 4)."""
+        """T_base_frame_i for i = 0..5 (0 = base, 5 = TCP): q (..., 5) -> (..., 6, 4, 4)."""
         q = np.asarray(q_rad, dtype=np.float64)
         return chain(dh_transforms(q, self.a_m, self.alpha_rad, self.d_m))
 

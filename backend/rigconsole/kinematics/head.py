@@ -1,7 +1,8 @@
 """The pan/tilt unit's head frame on the forearm.
 
-Frames (``A2B`` is the pose of frame B in frame A, as ``ArmKinematics.frames`` returns
-``base2frame_i``: ``p_A = A2B @ p_B`` in homogeneous coordinates):
+Frames (``T_a_b`` is the pose of frame b in frame a, ``p_a = T_a_b @ p_b`` in homogeneous
+coordinates, as ``ArmKinematics.frames`` returns ``T_base_frame_i``; functions returning one are
+named ``pose_a_b``):
 
 * ``link3``: DH frame 3 at the wrist, x3 along the forearm towards the wrist.
 * ``head``: origin at the PTU rotation centre ``mount.origin_link3_m``; z ("up") is the pan
@@ -36,7 +37,7 @@ def _rot_y(angle_rad: float) -> F64:
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
-def link3_to_head_zero(mount: PtuMount) -> F64:
+def pose_link3_head_zero(mount: PtuMount) -> F64:
     """Rotation (3, 3) of the head frame at pan = tilt = 0 in frame 3 (columns x, y, z)."""
     up = np.asarray(mount.pan_axis_link3, dtype=np.float64)
     norm = float(np.linalg.norm(up))
@@ -52,20 +53,20 @@ def link3_to_head_zero(mount: PtuMount) -> F64:
     return np.column_stack([forward, left, up])
 
 
-def link3_to_head(pan_rad: float, tilt_rad: float, mount: PtuMount) -> F64:
-    """Pose (4, 4) of the head frame in DH frame 3: ``p_link3 = link3_to_head @ p_head``."""
+def pose_link3_head(pan_rad: float, tilt_rad: float, mount: PtuMount) -> F64:
+    """Pose (4, 4) of the head frame in DH frame 3: ``p_link3 = pose_link3_head @ p_head``."""
     T = np.eye(4)
-    T[:3, :3] = link3_to_head_zero(mount) @ _rot_z(pan_rad) @ _rot_y(-tilt_rad)
+    T[:3, :3] = pose_link3_head_zero(mount) @ _rot_z(pan_rad) @ _rot_y(-tilt_rad)
     T[:3, 3] = mount.origin_link3_m
     return T
 
 
-def base2head(
+def pose_base_head(
     kin: ArmKinematics, q_rad: F64, pan_rad: float, tilt_rad: float, mount: PtuMount
 ) -> F64:
-    """Pose (4, 4) of the head frame in the base frame: base2frame3(q) @ link3_to_head."""
-    base2link3 = kin.frames(np.asarray(q_rad, dtype=np.float64))[3]
-    result: F64 = base2link3 @ link3_to_head(pan_rad, tilt_rad, mount)
+    """Pose (4, 4) of the head frame in the base frame: T_base_frame3(q) @ pose_link3_head."""
+    T_base_link3 = kin.frames(np.asarray(q_rad, dtype=np.float64))[3]
+    result: F64 = T_base_link3 @ pose_link3_head(pan_rad, tilt_rad, mount)
     return result
 
 

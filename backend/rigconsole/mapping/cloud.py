@@ -1,12 +1,12 @@
 """Readings -> points, and the point filters.
 
-Frames (``A2B`` maps points of B into A, as in kinematics/head.py):
+Frames (``T_a_b`` maps points of b into a, as in kinematics/head.py):
 
 * head: the panned and tilted PTU head; a sensor at ``offset_head_m`` reads a distance d along
   the head's +x, so the point is ``offset + d * x``.
 * ptu (the frame fixed to the forearm with origin at the PTU rotation centre, the old system's
-  frame): the head at pan = tilt = 0; ``ptu2head = Rz(pan) Ry(-tilt)``.
-* base: ``base2ptu = T_3^0 @ link3_to_ptu`` with ``T_3^0 = A1 A2 A3`` at the arm pose of the
+  frame): the head at pan = tilt = 0; ``pose_ptu_head = Rz(pan) Ry(-tilt)``.
+* base: ``pose_base_ptu = T_3^0 @ T_link3_ptu`` with ``T_3^0 = A1 A2 A3`` at the arm pose of the
   scan (the arm is held still while a scan runs, so one pose serves every reading).
 
 Filters, each in config (``[scan.filters]``): the cross-scan filter (a point of one pass needs
@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 
 from rigconsole.config import PtuMount
 from rigconsole.kinematics.arm import ArmKinematics
-from rigconsole.kinematics.head import link3_to_head_zero
+from rigconsole.kinematics.head import pose_link3_head_zero
 from rigconsole.mapping.patterns import Readings
 from rigconsole.mapping.sensors import Calibration
 from rigconsole.scan_params import FilterParams
@@ -35,7 +35,7 @@ F64 = NDArray[np.float64]
 Bools = NDArray[np.bool_]
 
 
-def ptu2head(pan_rad: F64, tilt_rad: F64) -> F64:
+def pose_ptu_head(pan_rad: F64, tilt_rad: F64) -> F64:
     """(N, 3, 3) rotations of the head in the PTU frame: Rz(pan) @ Ry(-tilt)."""
     cp, sp = np.cos(pan_rad), np.sin(pan_rad)
     ct, st = np.cos(-tilt_rad), np.sin(-tilt_rad)
@@ -48,12 +48,12 @@ def ptu2head(pan_rad: F64, tilt_rad: F64) -> F64:
     return result
 
 
-def base2ptu(kin: ArmKinematics, q_rad: F64, mount: PtuMount) -> F64:
+def pose_base_ptu(kin: ArmKinematics, q_rad: F64, mount: PtuMount) -> F64:
     """(4, 4) the PTU frame (forearm-fixed, origin at the PTU centre) in the base frame."""
-    link3_to_ptu = np.eye(4)
-    link3_to_ptu[:3, :3] = link3_to_head_zero(mount)
-    link3_to_ptu[:3, 3] = mount.origin_link3_m
-    result: F64 = kin.frames(np.asarray(q_rad, dtype=np.float64))[3] @ link3_to_ptu
+    T_link3_ptu = np.eye(4)
+    T_link3_ptu[:3, :3] = pose_link3_head_zero(mount)
+    T_link3_ptu[:3, 3] = mount.origin_link3_m
+    result: F64 = kin.frames(np.asarray(q_rad, dtype=np.float64))[3] @ T_link3_ptu
     return result
 
 
@@ -61,7 +61,7 @@ def points_in_ptu(
     pan_rad: F64, tilt_rad: F64, distance_m: F64, offset_head_m: Sequence[float]
 ) -> F64:
     """(N, 3) points in the PTU frame for one sensor's distances (N,) at (N,) pan/tilt."""
-    R = ptu2head(np.asarray(pan_rad, dtype=np.float64), np.asarray(tilt_rad, dtype=np.float64))
+    R = pose_ptu_head(np.asarray(pan_rad, dtype=np.float64), np.asarray(tilt_rad, dtype=np.float64))
     local = np.asarray(offset_head_m, dtype=np.float64)[None, :] + np.outer(
         distance_m, [1.0, 0.0, 0.0]
     )
@@ -122,7 +122,7 @@ def readings_to_cloud(
         ok = np.isfinite(d)
         pan, tilt = readings.pan_rad[ok], readings.tilt_rad[ok]
         pts = to_base(base2ptu_T, points_in_ptu(pan, tilt, d[ok], offset))
-        beam = ptu2head(pan, tilt)[:, :, 0] @ R.T
+        beam = pose_ptu_head(pan, tilt)[:, :, 0] @ R.T
         chunks.append((pts, d[ok], readings.pass_id[ok], np.flatnonzero(ok), beam, s))
     if not chunks:
         return Cloud.empty()

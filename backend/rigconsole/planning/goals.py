@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from rigconsole.config import PtuMount
 from rigconsole.kinematics.arm import ArmKinematics, IKError, JointLimitError
-from rigconsole.kinematics.head import base2head
+from rigconsole.kinematics.head import pose_base_head
 from rigconsole.planning.errors import PlanRefused
 
 F64 = NDArray[np.float64]
@@ -128,7 +128,7 @@ def ptu_goal(
     the TCP of the goal configuration, clamped to the PTU's limits."""
     pmin, pmax, tmin, tmax = limits_rad
     if goal.look_at_tcp:
-        head0 = base2head(kin, q_goal_rad, 0.0, 0.0, mount)
+        head0 = pose_base_head(kin, q_goal_rad, 0.0, 0.0, mount)
         tcp = kin.tcp_m(q_goal_rad)
         v = head0[:3, :3].T @ (tcp - head0[:3, 3])  # the TCP in the unpanned head frame
         pan = math.atan2(v[1], v[0])

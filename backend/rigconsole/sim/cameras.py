@@ -1,5 +1,5 @@
 """The simulated stereo pair on the PTU head: renders the simulated world and the arm from the
-head's current pose (kinematics/head.py ``base2head``), cheaply enough to leave the servo loop
+head's current pose (kinematics/head.py ``T_base_head``), cheaply enough to leave the servo loop
 its CPU.
 
 How it stays cheap: the static world is ray cast (``SimWorld.raycast``) at a small size
@@ -56,7 +56,7 @@ LINK_BGR = [
     (230, 230, 230),
 ]
 
-HeadPose = Callable[[], tuple[F64, F64]]  # () -> (base2head (4, 4), arm q_rad (5,))
+HeadPose = Callable[[], tuple[F64, F64]]  # () -> (T_base_head (4, 4), arm q_rad (5,))
 
 
 def _eye_dirs_head(width_px: int, height_px: int, hfov_rad: float) -> F64:
@@ -121,10 +121,10 @@ class SimStereoCamera:
         if wait_s > 0:
             time.sleep(wait_s)
         self._last_read = time.monotonic()
-        base2head, q_rad = self.head_pose()
+        T_base_head, q_rad = self.head_pose()
         t_capture_s = time.time()
-        background = self._background_for(base2head, width_px, height_px)
-        eyes = [self._eye(background[eye], eye, base2head, q_rad) for eye in (0, 1)]
+        background = self._background_for(T_base_head, width_px, height_px)
+        eyes = [self._eye(background[eye], eye, T_base_head, q_rad) for eye in (0, 1)]
         return StereoFrame(eyes[0], eyes[1], t_capture_s, True)
 
     def close(self) -> None:
@@ -135,19 +135,19 @@ class SimStereoCamera:
             self._renderer.join(timeout=2.0)
 
     # ---- the background: ray cast off the frame path ---------------------------------------
-    def _background_for(self, base2head: F64, width_px: int, height_px: int) -> tuple[U8, U8]:
+    def _background_for(self, T_base_head: F64, width_px: int, height_px: int) -> tuple[U8, U8]:
         """The newest background at this size; a moved head is re-rendered by the renderer
         thread (frames keep their rate meanwhile); a new size is rendered here, once."""
         size = (width_px, height_px)
         with self._cond:
-            self._wanted = (base2head.copy(), size)
+            self._wanted = (T_base_head.copy(), size)
             latest = self._latest
             if latest is not None and latest[0] == size:
                 self._cond.notify_all()
                 return latest[1]
-        rendered = self._render(base2head, size)
+        rendered = self._render(T_base_head, size)
         with self._cond:
-            self._publish(base2head, size, rendered)
+            self._publish(T_base_head, size, rendered)
         if self._renderer is None:
             self._renderer = threading.Thread(
                 target=self._render_loop, name="sim-cameras", daemon=True
@@ -179,16 +179,16 @@ class SimStereoCamera:
                 self._publish(pose, size, rendered)
 
     # ---- rendering ---------------------------------------------------------------------------
-    def eye_pose(self, base2head: F64, eye: int) -> tuple[F64, F64]:
+    def eye_pose(self, T_base_head: F64, eye: int) -> tuple[F64, F64]:
         """Camera origin (3,) and rotation (3, 3) (columns x fwd, y left, z up) in the base frame;
         eye 0 is the left camera (+y)."""
         offset = np.array(CAMERA_OFFSET_HEAD_M) + np.array(
             [0.0, (0.5 - eye) * self.baseline_m, 0.0]
         )
-        origin: F64 = base2head[:3, :3] @ offset + base2head[:3, 3]
-        return origin, base2head[:3, :3]
+        origin: F64 = T_base_head[:3, :3] @ offset + T_base_head[:3, 3]
+        return origin, T_base_head[:3, :3]
 
-    def _render(self, base2head: F64, size: tuple[int, int]) -> tuple[U8, U8]:
+    def _render(self, T_base_head: F64, size: tuple[int, int]) -> tuple[U8, U8]:
         width_px, height_px = size
         small_w = min(self.render_width_px, width_px)
         small_h = max(1, round(small_w * height_px / width_px))
@@ -199,13 +199,13 @@ class SimStereoCamera:
             self._dirs = {key: dirs}
         eyes: list[U8] = []
         for eye in (0, 1):
-            small = self._shade(base2head, eye, dirs).reshape(small_h, small_w, 3)
+            small = self._shade(T_base_head, eye, dirs).reshape(small_h, small_w, 3)
             big = cv2.resize(small, (width_px, height_px), interpolation=cv2.INTER_LINEAR)
             eyes.append(np.asarray(big, dtype=np.uint8))
         return eyes[0], eyes[1]
 
-    def _shade(self, base2head: F64, eye: int, dirs_head: F64) -> U8:
-        origin, R = self.eye_pose(base2head, eye)
+    def _shade(self, T_base_head: F64, eye: int, dirs_head: F64) -> U8:
+        origin, R = self.eye_pose(T_base_head, eye)
         dirs = dirs_head @ R.T
         origins = np.broadcast_to(origin, dirs.shape)
         dist, index = self.world.raycast(origins, dirs, MAX_RANGE_M, return_index=True)
@@ -221,10 +221,10 @@ class SimStereoCamera:
         result: U8 = np.clip(out, 0, 255).astype(np.uint8)
         return result
 
-    def _eye(self, background: U8, eye: int, base2head: F64, q_rad: F64) -> U8:
+    def _eye(self, background: U8, eye: int, T_base_head: F64, q_rad: F64) -> U8:
         img = background.copy()
         height_px, width_px = img.shape[:2]
-        origin, R = self.eye_pose(base2head, eye)
+        origin, R = self.eye_pose(T_base_head, eye)
         p0, p1 = self.capsules.segments(q_rad)
         c0, c1 = (p0 - origin) @ R, (p1 - origin) @ R  # camera coordinates (M, 3)
         f = (width_px / 2) / math.tan(self.hfov_rad / 2)

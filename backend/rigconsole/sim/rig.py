@@ -14,7 +14,7 @@ from rigconsole.collision import CapsuleModel
 from rigconsole.config import ConsoleConfig
 from rigconsole.hardware.protocols import F64
 from rigconsole.kinematics.arm import ArmKinematics
-from rigconsole.kinematics.head import base2head
+from rigconsole.kinematics.head import pose_base_head
 from rigconsole.sim.arm import SimArm
 from rigconsole.sim.ptu_emulator import PtuD46Emulator
 from rigconsole.sim.pty_bridge import PtyBridge
@@ -60,7 +60,7 @@ class SimRig:
     def head_pose(self) -> F64:
         pan, tilt = self.ptu_emulator.position_rad()
         q = self.arm.read_joints()
-        return base2head(self.kin, q, pan, tilt, self.cfg.arm.ptu_mount)
+        return pose_base_head(self.kin, q, pan, tilt, self.cfg.arm.ptu_mount)
 
     def _sensor_voltage(self, channel: int) -> float:
         for sensor, model in zip(self.cfg.rig.range.sensors, self.sensor_models, strict=True):

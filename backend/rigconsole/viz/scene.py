@@ -30,7 +30,7 @@ from rigconsole.collision import CapsuleModel
 from rigconsole.config import ConsoleConfig
 from rigconsole.control.guard import GuardReport, GuardStatus
 from rigconsole.kinematics.arm import ArmKinematics
-from rigconsole.kinematics.head import link3_to_head
+from rigconsole.kinematics.head import pose_link3_head
 from rigconsole.viz.geometry import F64, capsule_mesh, segment_poses, wxyz_from_matrix
 
 # capsule colours by clearance state (RGB)
@@ -173,11 +173,11 @@ class ArmScene:
         if not force and self._q is not None and np.max(np.abs(q - self._q)) < _Q_EPS_RAD:
             return False
         self._q = q.copy()
-        base2frame = self.kin.frames(q)
+        T_base_frame = self.kin.frames(q)
         for k in range(1, N_FRAMES):
-            self.link_handles[k].position = base2frame[k, :3, 3]
-            self.link_handles[k].wxyz = wxyz_from_matrix(base2frame[k, :3, :3])
-        origins = base2frame[:, :3, 3]
+            self.link_handles[k].position = T_base_frame[k, :3, 3]
+            self.link_handles[k].wxyz = wxyz_from_matrix(T_base_frame[k, :3, :3])
+        origins = T_base_frame[:, :3, 3]
         self.skeleton.points = np.stack([origins[:-1], origins[1:]], axis=1).astype(np.float32)
         return True
 
@@ -186,7 +186,7 @@ class ArmScene:
         key = (round(pan_rad, 5), round(tilt_rad, 5))
         if self._ptu != key:
             self._ptu = key
-            T = link3_to_head(pan_rad, tilt_rad, self.cfg.arm.ptu_mount)
+            T = pose_link3_head(pan_rad, tilt_rad, self.cfg.arm.ptu_mount)
             self.ptu.position = T[:3, 3]
             self.ptu.wxyz = wxyz_from_matrix(T[:3, :3])
         segs = []

@@ -32,7 +32,7 @@ from rigconsole.clock import Clock
 from rigconsole.collision.gaps import sampling_gap_m
 from rigconsole.errors import BadRequest, Conflict, Refused
 from rigconsole.hardware.errors import DeviceError
-from rigconsole.mapping.cloud import Cloud, base2ptu, filter_cloud, readings_to_cloud
+from rigconsole.mapping.cloud import Cloud, filter_cloud, pose_base_ptu, readings_to_cloud
 from rigconsole.mapping.patterns import (
     ArmMoved,
     Cancelled,
@@ -61,7 +61,7 @@ class ActiveScan:
     kind: str
     params: MainScanParams | LocalScanParams
     q_rad: F64
-    base_to_ptu: F64  # base2ptu at the scan pose
+    T_base_ptu: F64  # pose_base_ptu at the scan pose
     log: ReadingLog = field(default_factory=ReadingLog)
     cancel: threading.Event = field(default_factory=threading.Event)
     progress: float = 0.0
@@ -124,7 +124,7 @@ class ScanService:
         if s is None:
             return np.empty((0, 3))
         cloud = readings_to_cloud(
-            s.log.arrays(), self.calibrations, self.offsets_head_m, s.base_to_ptu
+            s.log.arrays(), self.calibrations, self.offsets_head_m, s.T_base_ptu
         )
         return cloud.points_base_m
 
@@ -179,7 +179,7 @@ class ScanService:
                 self.store.delete(scan_id)
                 raise
             q = np.array(rig.snapshot().measured_q_rad, dtype=np.float64)
-            T = base2ptu(rig.kin, q, rig.cfg.arm.ptu_mount)
+            T = pose_base_ptu(rig.kin, q, rig.cfg.arm.ptu_mount)
             scan = ActiveScan(scan_id, kind, params, q, T)
             scan.setpoint_q_rad = np.array(held, dtype=np.float64)
             self._current = scan
@@ -267,7 +267,7 @@ class ScanService:
 
     def finish_cloud(self, scan: ActiveScan) -> Cloud:
         cloud = readings_to_cloud(
-            scan.log.arrays(), self.calibrations, self.offsets_head_m, scan.base_to_ptu
+            scan.log.arrays(), self.calibrations, self.offsets_head_m, scan.T_base_ptu
         )
         return filter_cloud(cloud, self.cfg.filters)
 
@@ -337,7 +337,7 @@ class ScanService:
             if record is None or record.q_rad is None or not self.calibrations:
                 sensor_terms.append(np.zeros(len(pts)))  # an import: no sensor origin
                 continue
-            T = base2ptu(rig.kin, np.array(record.q_rad), rig.cfg.arm.ptu_mount)
+            T = pose_base_ptu(rig.kin, np.array(record.q_rad), rig.cfg.arm.ptu_mount)
             origin = tuple(float(v) for v in T[:3, 3])
             terms = range_uncertainty_m(pts, origin, self.calibrations[0], gcfg)
             sensor_terms.append(terms)
