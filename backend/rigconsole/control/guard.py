@@ -134,6 +134,9 @@ class CollisionGuard:
             "unmapped", "motion without a map", cfg.unmapped_timeout_s, clock, self._emit
         )
         self._line: UnmappedLine | None = None
+        # the last check of the arm at rest, reused while the arm, the world and the params
+        # are the same objects/values (a zero step's check depends on nothing else)
+        self._rest: tuple[CollisionWorld, ServoParams, F64, PathCheck] | None = None
         self._mask = capsules.world_mask
         self._radius = capsules.radius_m
         # a path clear of the world by this much is clear for every decision below
@@ -180,6 +183,7 @@ class CollisionGuard:
         """Forget the last decision (after the arm was placed elsewhere, e.g. re-homed)."""
         listeners = self._mem.listeners
         self._mem = _Memory(listeners=listeners)
+        self._rest = None
 
     # ---- the check ------------------------------------------------------------------------
     def check_path(self, q_now: F64, nxt: ServoState, p: ServoParams) -> PathCheck:
@@ -189,7 +193,28 @@ class CollisionGuard:
         more than any decision here could need (``_fast_clear_m``), only q_next gets the exact
         query (for the report); the path minimum is then reported as q_next's value, which is
         safe because no decision distinguishes values above that bound.
+
+        At rest (a zero step, zero velocity) the check depends only on q, the world and the
+        params: it is computed once and reused until one of them changes, which makes an
+        idle console cheap. ``_check_path`` is the uncached computation.
         """
+        at_rest = not nxt.qd_rad_s.any() and np.array_equal(q_now, nxt.q_rad)
+        if not at_rest:
+            return self._check_path(q_now, nxt, p)
+        world = self.world.current()
+        rest = self._rest
+        if (
+            rest is not None
+            and rest[0] is world
+            and rest[1] is p
+            and np.array_equal(rest[2], q_now)
+        ):
+            return rest[3]
+        check = self._check_path(q_now, nxt, p)
+        self._rest = (world, p, q_now.copy(), check)
+        return check
+
+    def _check_path(self, q_now: F64, nxt: ServoState, p: ServoParams) -> PathCheck:
         qd = nxt.qd_rad_s
         t_stop = float(np.max(np.abs(qd) / p.a_max_rad_s2))
         # the arm trails its setpoint by latency_s, then brakes: both lie along qd

@@ -201,7 +201,17 @@ def propose(state: ServoState, qd_desired: F64, p: ServoParams) -> tuple[ServoSt
     """The next setpoint towards ``qd_desired`` under the joint and acceleration limits.
 
     Returns (next state with status MOVING, whether a joint limit held the motion back).
+    At rest and asked to stay at rest the limits change nothing but the clip into the joint
+    range, so that case skips the arithmetic (an idle loop's most common tick);
+    ``propose_general`` is the same computation without the shortcut.
     """
+    if not (qd_desired.any() or state.qd_rad_s.any()):
+        q_next = np.clip(state.q_rad, p.q_min_rad, p.q_max_rad)
+        return ServoState(q_next, (q_next - state.q_rad) / p.dt_s, ServoStatus.MOVING), False
+    return propose_general(state, qd_desired, p)
+
+
+def propose_general(state: ServoState, qd_desired: F64, p: ServoParams) -> tuple[ServoState, bool]:
     qd_next, at_limit = limit_velocity(qd_desired, state, p)
     q_next = np.clip(state.q_rad + qd_next * p.dt_s, p.q_min_rad, p.q_max_rad)
     qd_next = (q_next - state.q_rad) / p.dt_s

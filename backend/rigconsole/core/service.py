@@ -37,6 +37,7 @@ from rigconsole.control.loop import LoopSnapshot, ServoLoop
 from rigconsole.control.servo import ServoState, trajectory_index
 from rigconsole.core.arbiter import Action, ArmFlags, MotionArbiter
 from rigconsole.core.devices import PolledDevices
+from rigconsole.core.publish_gate import PublishGate
 from rigconsole.core.registry import Devices
 from rigconsole.core.state import CoreState, PlanRun, SimTruth
 from rigconsole.errors import BadRequest, Refused
@@ -48,6 +49,7 @@ log = logging.getLogger(__name__)
 EventSink = Callable[[str, str, dict[str, Any], str], None]  # kind, message, data, role
 _AT_REST_RAD_S = 1e-3
 _TIMING_EVERY = 25
+_REST_PUBLISH_PERIOD_S = 0.1  # at rest the published state only refreshes its tick and time
 
 
 class CoreService:
@@ -64,7 +66,8 @@ class CoreService:
         self.cfg = cfg
         self.devices = devices
         self.clock = clock
-        self.post_event = post_event
+        self._changes = 0  # requests handled and events posted: each publishes a fresh state
+        self.post_event = self._counted(post_event)
         self.scheduling = scheduling
         self.started_s = time.monotonic()
         self.kin = ArmKinematics(cfg.arm)
@@ -75,12 +78,13 @@ class CoreService:
             WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m, scene=scene)
         )
         self.guard = CollisionGuard(g, self.capsules, self.world, clock)
-        self.guard.add_listener(lambda kind, msg, data: post_event(kind, msg, data, ""))
+        self.guard.add_listener(lambda kind, msg, data: self.post_event(kind, msg, data, ""))
         self.arbiter = MotionArbiter()
         self.loop = ServoLoop(cfg.arm, cfg.servo, devices.arm, self.kin, clock, guard=self.guard)
         self.loop.status_listeners.append(self._on_status)
         self.polled = PolledDevices(cfg, devices, self._device_event)
         self._publish = publish
+        self._gate = PublishGate(_REST_PUBLISH_PERIOD_S)
         self._plan: PlanRun | None = None
         self._plan_cmd: TrajectoryCommand | None = None
         self._plan_tick = 0
@@ -126,8 +130,37 @@ class CoreService:
     def _after_tick(self, snap: LoopSnapshot) -> None:
         self._watch_web_link()
         self._watch_plan(snap)
-        if self._publish is not None:
+        if self._publish is not None and self._gate.due(self._signature(snap)):
             self._publish(self.state(snap))
+
+    def _counted(self, sink: EventSink) -> EventSink:
+        def post(kind: str, message: str, data: dict[str, Any], role: str) -> None:
+            self._changes += 1
+            sink(kind, message, data, role)
+
+        return post
+
+    def _signature(self, snap: LoopSnapshot) -> tuple[Any, ...]:
+        """Everything in the published state except the tick, the clock and the timing
+        figures, cheaply: equal signatures mean a reader would see nothing new."""
+        arm, report, plan = self.devices.arm, self.guard.report(), self._plan
+        guard = None
+        if report is not None:
+            guard = (report.status, report.clearance_m, report.reason, report.override,
+                     report.unmapped, report.unmapped_line, report.stops, report.map_id,
+                     report.speed_scale, report.closest_capsule, report.obstacle)  # fmt: skip
+        return (
+            self._changes,
+            snap.status, snap.mode, snap.speed_level, snap.command_source, snap.command_seq,
+            snap.setpoint_q_rad.tobytes(), snap.setpoint_qd_rad_s.tobytes(),
+            snap.measured_q_rad.tobytes(),
+            arm.initialized, arm.homed, arm.busy, self.arbiter.phase(self.flags()),
+            self.arbiter.scan_id, self.arbiter.plan_id, self._operation_error,
+            None if plan is None else (plan.status, plan.id), self._plan_progress(),
+            self.polled.ptu_state(), self.polled.range_state(), self.polled.ptu_limits_rad,
+            guard, self.world.current().version, self._web_link_ok, self.scheduling,
+            None if self.devices.sim is None else self.devices.sim.truth()["contacts"],
+        )  # fmt: skip
 
     def _watch_web_link(self) -> None:
         last = self._last_heartbeat_s
@@ -244,7 +277,12 @@ class CoreService:
         fn = self._handlers().get(method)
         if fn is None:
             raise BadRequest(f"unknown core request {method!r}")
-        return fn(**kwargs)
+        if method == "heartbeat":
+            return fn(**kwargs)
+        try:
+            return fn(**kwargs)
+        finally:  # the tick after the request publishes what it changed
+            self._changes += 1
 
     def _handlers(self) -> dict[str, Callable[..., Any]]:
         return {

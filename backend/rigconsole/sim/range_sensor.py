@@ -148,10 +148,23 @@ class Gp2d12Model:
         self._t0_s: float | None = None
         self._sample_index = -1
         self._held_v = 0.0
+        self._last_beam: tuple[SimWorld, tuple[bytes, bytes], float] | None = None
 
     def beam_distance_m(self, origin_base_m: F64, direction_base: F64) -> float:
         """The distance the sensor perceives (noise free): the power-weighted centroid of the
-        beam's returns in 1/(d + k). inf when no ray hits within ``MAX_RAY_M``."""
+        beam's returns in 1/(d + k). inf when no ray hits within ``MAX_RAY_M``.
+
+        The world is static between changes (a new SimWorld object), so the last pose's
+        distance is kept: a sensor polled at rest costs one comparison, not a raycast."""
+        key = (np.asarray(origin_base_m).tobytes(), np.asarray(direction_base).tobytes())
+        last = self._last_beam
+        if last is not None and last[0] is self.world and last[1] == key:
+            return last[2]
+        distance = self._beam_distance_m(origin_base_m, direction_base)
+        self._last_beam = (self.world, key, distance)
+        return distance
+
+    def _beam_distance_m(self, origin_base_m: F64, direction_base: F64) -> float:
         dirs = beam_directions(direction_base, self.beam_half_angle_rad, self.rays)
         origins = np.broadcast_to(np.asarray(origin_base_m, dtype=np.float64), dirs.shape)
         d = self.world.raycast(origins, dirs, MAX_RAY_M)
