@@ -86,6 +86,9 @@ class ScanConfig(_Frozen):
     # a scan gives up when the PTU does not finish a sweep within this factor of its planned
     # duration plus a second (a stuck or lost unit)
     sweep_timeout_factor: Annotated[float, Field(ge=1.5, le=20)] = 3.0
+    # a scan that reached its end but sampled less than this fraction of its pattern at the
+    # planned density ends "incomplete" (mapping/coverage.py) and can be resumed
+    min_coverage: Annotated[float, Field(ge=0.0, le=1.0)] = 0.9
 
 
 ScanKind = Literal["main", "local"]

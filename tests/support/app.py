@@ -16,6 +16,7 @@ OPERATOR = "op-token-0123456789abcdef"
 SUPERVISOR = "sup-token-0123456789abcdef"
 OP = {"Authorization": f"Bearer {OPERATOR}"}
 SUP = {"Authorization": f"Bearer {SUPERVISOR}"}
+FAST_SIM = Path(__file__).with_name("fast_sim.toml")  # what 50x simulated time cannot keep
 
 
 def settings(tmp: Path, *, time_scale: float = 50.0, config_file: Path | None = None) -> Settings:
@@ -24,7 +25,7 @@ def settings(tmp: Path, *, time_scale: float = 50.0, config_file: Path | None = 
         supervisor_token=SUPERVISOR,
         db_path=str(tmp / "events.db"),
         time_scale=time_scale,
-        config_file=config_file,
+        config_file=FAST_SIM if config_file is None else config_file,
         port=0,
         viser_port=0,
     )

@@ -75,12 +75,28 @@ class PoseDeleted(BaseModel):
 
 
 # ---- scans and the map ----------------------------------------------------------------------
+class ScanCoverage(BaseModel):
+    """How much of its pattern a scan sampled (mapping/coverage.py)."""
+
+    readings_taken: int
+    readings_planned: int
+    fraction: float = Field(description="0..1 of the pattern sampled at its planned density")
+    largest_gap_rad: float = Field(description="the largest angle between readings on a sweep")
+    missing: list[int] = Field(description="sweeps (main) or steps (local) a resume rescans")
+    min_interval_s: float | None = Field(description="shortest time between two readings")
+    faster_than_sensor: bool = Field(description="read faster than the sensors measure")
+    centre: list[float] | None = Field(None, description="a local scan's grid centre (rad)")
+
+
 class ScanOut(_Out):
     """A stored scan (no points: GET /api/scans/{id}/points)."""
 
     id: int
     kind: str = Field(description="main, local or import")
-    status: str = Field(description="running, complete, cancelled or failed")
+    status: str = Field(
+        description="running, complete, incomplete (below scan.min_coverage: resumable), "
+        "cancelled or failed"
+    )
     parameters: dict[str, Any]
     started_unix_s: float
     ended_unix_s: float | None
@@ -93,6 +109,7 @@ class ScanOut(_Out):
     progress: float = Field(description="0..1")
     frame: str = "base"
     active_map: bool = Field(description="part of the active map")
+    coverage: ScanCoverage | None = Field(None, description="null for imports and old scans")
 
 
 class ScanList(BaseModel):

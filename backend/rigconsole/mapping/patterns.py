@@ -21,7 +21,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 
@@ -180,7 +180,8 @@ def adaptive_speed(
     return float(min(max(speed, params.pan_speed_rad_s), params.adaptive_max_speed_rad_s))
 
 
-def _rows(lo: float, hi: float, step: float) -> list[float]:
+def grid_lines(lo: float, hi: float, step: float) -> list[float]:
+    """lo, lo + step, ... up to hi (a whole number of steps; at least lo)."""
     n = max(1, math.floor((hi - lo) / step + 1e-6) + 1)  # 1e-6: a whole number of steps
     return [lo + i * step for i in range(n)]
 
@@ -244,21 +245,26 @@ def main_plan(params: MainScanParams) -> list[tuple[tuple[float, float], tuple[f
     """The sweeps of a main scan: (start, end, pass id), rows top down, then the columns."""
     p = params
     plan = []
-    for i, tilt in enumerate(_rows(p.tilt_min_rad, p.tilt_max_rad, p.tilt_step_rad)[::-1]):
+    for i, tilt in enumerate(grid_lines(p.tilt_min_rad, p.tilt_max_rad, p.tilt_step_rad)[::-1]):
         ends = [(p.pan_min_rad, tilt), (p.pan_max_rad, tilt)]
         a, b = ends if i % 2 == 0 else ends[::-1]
         plan.append((a, b, 0))
     if p.cross:
-        for i, pan in enumerate(_rows(p.pan_min_rad, p.pan_max_rad, p.cross_step_rad)):
+        for i, pan in enumerate(grid_lines(p.pan_min_rad, p.pan_max_rad, p.cross_step_rad)):
             ends = [(pan, p.tilt_max_rad), (pan, p.tilt_min_rad)]
             a, b = ends if i % 2 == 0 else ends[::-1]
             plan.append((a, b, 1))
     return plan
 
 
-def run_main(io: ScanIO, params: MainScanParams, log: ReadingLog) -> None:
-    """The raster (and, with ``cross``, the vertical pass); readings go into ``log``."""
+def run_main(
+    io: ScanIO, params: MainScanParams, log: ReadingLog, sweeps: Sequence[int] | None = None
+) -> None:
+    """The raster (and, with ``cross``, the vertical pass); readings go into ``log``. With
+    ``sweeps``, only those sweeps of ``main_plan`` (a resumed scan's missing part)."""
     plan = main_plan(params)
+    if sweeps is not None:
+        plan = [plan[i] for i in sorted(set(sweeps)) if 0 <= i < len(plan)]
     weights = [abs(b[0] - a[0]) + abs(b[1] - a[1]) + 1e-3 for a, b, _ in plan]
     total, done = sum(weights), 0.0
     for (start, end, pass_id), w in zip(plan, weights, strict=True):
@@ -285,20 +291,31 @@ def local_plan(
         max(centre[1] - params.half_width_tilt_rad, tmin),
         min(centre[1] + params.half_width_tilt_rad, tmax),
     )
-    pans = _rows(pan_lo, pan_hi, params.step_rad)
+    pans = grid_lines(pan_lo, pan_hi, params.step_rad)
     steps = []
-    for i, tilt in enumerate(_rows(tilt_lo, tilt_hi, params.step_rad)[::-1]):
+    for i, tilt in enumerate(grid_lines(tilt_lo, tilt_hi, params.step_rad)[::-1]):
         for pan in pans if i % 2 == 0 else pans[::-1]:
             steps.append((pan, tilt))
     return steps
 
 
 def run_local(
-    io: ScanIO, params: LocalScanParams, log: ReadingLog, limits: tuple[float, float, float, float]
-) -> None:
-    """Step through the local grid; at each step keep the mean of the 3 median readings."""
-    centre = io.position()
+    io: ScanIO,
+    params: LocalScanParams,
+    log: ReadingLog,
+    limits: tuple[float, float, float, float],
+    *,
+    centre: tuple[float, float] | None = None,
+    only: Sequence[int] | None = None,
+) -> tuple[float, float]:
+    """Step through the local grid around ``centre`` (default: where the PTU points now); at
+    each step keep the mean of the 3 median readings. With ``only``, just those steps of
+    ``local_plan`` (a resumed scan's missing part). Returns the centre."""
+    start = io.position()
+    centre = start if centre is None else centre
     steps = local_plan(params, centre, limits)
+    if only is not None:
+        steps = [steps[i] for i in sorted(set(only)) if 0 <= i < len(steps)]
     for i, (pan, tilt) in enumerate(steps):
         io.goto(pan, tilt, params.reposition_speed_rad_s)
         samples = np.empty((params.repetitions, 2))
@@ -311,4 +328,5 @@ def run_local(
         at = io.position()
         log.add(io.clock.now(), at[0], at[1], (float(kept[0]), float(kept[1])), 0)
         io.progress((i + 1) / len(steps))
-    io.goto(*centre, params.reposition_speed_rad_s)
+    io.goto(*start, params.reposition_speed_rad_s)
+    return centre

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import threading
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -33,6 +34,7 @@ from rigconsole.collision.gaps import sampling_gap_m
 from rigconsole.errors import BadRequest, Conflict, Refused
 from rigconsole.hardware.errors import DeviceError
 from rigconsole.mapping.cloud import Cloud, filter_cloud, pose_base_ptu, readings_to_cloud
+from rigconsole.mapping.coverage import Coverage, local_coverage, main_coverage
 from rigconsole.mapping.patterns import (
     ArmMoved,
     Cancelled,
@@ -72,6 +74,9 @@ class ActiveScan:
     # the commanded pose at the start: the arm is held if the setpoint never leaves it (the
     # measured pose jitters with the servo; it places the readings)
     setpoint_q_rad: F64 = None
+    # a resumed scan runs only these sweeps (main) or steps (local) of its pattern
+    redo: tuple[int, ...] | None = None
+    centre: tuple[float, float] | None = None  # a local scan's grid centre (pan, tilt)
 
 
 class ScanService:
@@ -166,31 +171,98 @@ class ScanService:
         params = self.params_for(kind, overrides)
         rig = self.rig
         with self._lock:
-            if self.active is not None:
-                raise Refused("scan_running", f"scan {self.active} is running")
-            state = rig.state()
-            if state.ptu.fault:
-                raise DeviceError("ptu", state.ptu.fault)
-            q = np.array(state.loop.measured_q_rad, dtype=np.float64)
+            q = self._ready_to_scan()
             scan_id = self.store.create(kind, params.model_dump(), [float(v) for v in q], role)
-            try:  # the core's arbiter grants the hold (homed, idle, still) and holds the arm
-                held = rig.core.call("begin_scan", scan_id=scan_id, sync_state=True)
+            try:
+                scan = self._hold(scan_id, kind, params)
             except Exception:
                 self.store.delete(scan_id)
                 raise
-            q = np.array(rig.snapshot().measured_q_rad, dtype=np.float64)
-            T = pose_base_ptu(rig.kin, q, rig.cfg.arm.ptu_mount)
-            scan = ActiveScan(scan_id, kind, params, q, T)
-            scan.setpoint_q_rad = np.array(held, dtype=np.float64)
-            self._current = scan
         rig.events.record(
             "scan_started", f"{kind} scan {scan_id} started", role=role, data={"id": scan_id}
         )
+        self._launch(scan)
+        return scan_id
+
+    def resume(self, scan_id: int, role: str) -> int:
+        """Rescan only the missing part of an ``incomplete`` scan, at the same arm pose; its
+        readings join the scan's own, and it ends complete (or incomplete again)."""
+        record = self.store.get(scan_id)
+        if record is None:
+            raise KeyError(scan_id)
+        if record.status != "incomplete":
+            raise Refused(
+                "scan_not_incomplete", f"scan {scan_id} is {record.status}, not incomplete"
+            )
+        coverage = record.extra.get("coverage") or {}
+        params = self.params_for(record.kind, record.parameters)
+        with self._lock:
+            q = self._ready_to_scan()
+            moved = float(np.max(np.abs(q - np.array(record.q_rad or q))))
+            if moved > MOVED_RAD:
+                why = (f"the arm is {moved:.3f} rad from scan {scan_id}'s pose: go back to it "
+                       "(goto) or start a new scan")  # fmt: skip
+                raise Refused("scan_pose_changed", why)
+            self.store.reopen(scan_id)
+            try:
+                scan = self._hold(scan_id, record.kind, params)
+            except Exception:
+                self._restore(record)
+                raise
+            for row in self.store.readings(scan_id):
+                scan.log.add(row[0], row[1], row[2], (row[3], row[4]), int(row[5]))
+            scan.redo = tuple(int(i) for i in coverage.get("missing", ()))
+            centre = coverage.get("centre")
+            scan.centre = None if centre is None else (float(centre[0]), float(centre[1]))
+        self.rig.events.record(
+            "scan_resumed",
+            f"{record.kind} scan {scan_id} resumed: {len(scan.redo)} missing part(s)",
+            role=role,
+            data={"id": scan_id, "missing": list(scan.redo)},
+        )
+        self._launch(scan)
+        return scan_id
+
+    def _restore(self, record: ScanRecord) -> None:
+        """Put a scan whose resume was refused back as it was (incomplete)."""
+        self.store.finish(
+            record.id,
+            status=record.status,
+            points_m=self.store.points(record.id),
+            reading_count=record.reading_count,
+            duration_s=record.duration_s,
+            message=record.message,
+            progress=record.progress,
+            coverage=record.extra.get("coverage"),
+            readings=self.store.readings(record.id),
+        )
+
+    def _ready_to_scan(self) -> F64:
+        if self.active is not None:
+            raise Refused("scan_running", f"scan {self.active} is running")
+        state = self.rig.state()
+        if state.ptu.fault:
+            raise DeviceError("ptu", state.ptu.fault)
+        return np.array(state.loop.measured_q_rad, dtype=np.float64)
+
+    def _hold(
+        self, scan_id: int, kind: str, params: MainScanParams | LocalScanParams
+    ) -> ActiveScan:
+        """The core's arbiter grants the hold (homed, idle, still) and holds the arm."""
+        rig = self.rig
+        held = rig.core.call("begin_scan", scan_id=scan_id, sync_state=True)
+        q = np.array(rig.snapshot().measured_q_rad, dtype=np.float64)
+        T = pose_base_ptu(rig.kin, q, rig.cfg.arm.ptu_mount)
+        scan = ActiveScan(scan_id, kind, params, q, T)
+        scan.setpoint_q_rad = np.array(held, dtype=np.float64)
+        self._current = scan
+        return scan
+
+    def _launch(self, scan: ActiveScan) -> None:
         scan.thread = threading.Thread(
-            target=self._run, args=(scan,), name=f"scan-{scan_id}", daemon=True
+            target=self._run, args=(scan,), name=f"scan-{scan.id}", daemon=True
         )
         scan.thread.start()
-        return scan_id
 
     def cancel(self, scan_id: int) -> bool:
         """Ask the running scan to stop; False if ``scan_id`` is not running."""
@@ -241,9 +313,12 @@ class ScanService:
         try:
             io = self._io(scan)
             if isinstance(scan.params, MainScanParams):
-                run_main(io, scan.params, scan.log)
+                run_main(io, scan.params, scan.log, scan.redo)
             else:
-                run_local(io, scan.params, scan.log, self.rig.ptu_limits_rad)
+                limits = self.rig.ptu_limits_rad
+                scan.centre = run_local(
+                    io, scan.params, scan.log, limits, centre=scan.centre, only=scan.redo
+                )
         except Cancelled:
             status, message = "cancelled", "cancelled by request"
             self._halt_ptu(scan)
@@ -271,9 +346,41 @@ class ScanService:
         )
         return filter_cloud(cloud, self.cfg.filters)
 
+    def coverage(self, scan: ActiveScan) -> Coverage:
+        readings = scan.log.arrays()
+        if isinstance(scan.params, MainScanParams):
+            return main_coverage(readings, scan.params)
+        centre = scan.centre or (0.0, 0.0)
+        return local_coverage(readings, scan.params, centre, self.rig.ptu_limits_rad)
+
+    def _judge(
+        self, scan: ActiveScan, status: str, message: str
+    ) -> tuple[str, str, dict[str, Any]]:
+        """A scan that ran to its end but covered less than ``scan.min_coverage`` of its
+        pattern is ``incomplete``, and says why and how to finish it."""
+        cov = self.coverage(scan)
+        figures: dict[str, Any] = cov.to_json()
+        if scan.centre is not None:
+            figures["centre"] = list(scan.centre)
+        notes = []
+        if status == "complete" and cov.fraction < self.cfg.min_coverage:
+            status = "incomplete"
+            notes.append(
+                f"covered {cov.fraction:.0%} of the pattern (needs {self.cfg.min_coverage:.0%}); "
+                f"{cov.readings_taken} of {cov.readings_planned} readings, largest gap "
+                f"{math.degrees(cov.largest_gap_rad):.1f} deg; POST /api/scans/{scan.id}/resume "
+                "rescans the missing part"
+            )
+        if cov.faster_than_sensor:
+            notes.append("read faster than the sensors' 38 ms sample time (repeated values)")
+        return status, "; ".join([m for m in (message, *notes) if m]), figures
+
     def _finish(self, scan: ActiveScan, status: str, message: str, duration_s: float) -> None:
         try:
+            status, message, figures = self._judge(scan, status, message)
             cloud = self.finish_cloud(scan)
+            a = scan.log.arrays()
+            readings = np.column_stack([a.t_s, a.pan_rad, a.tilt_rad, a.volts_v, a.pass_id])
             self.store.finish(
                 scan.id,
                 status=status,
@@ -281,7 +388,9 @@ class ScanService:
                 reading_count=len(scan.log),
                 duration_s=duration_s,
                 message=message,
-                progress=1.0 if status == "complete" else scan.progress,
+                progress=1.0 if status in ("complete", "incomplete") else scan.progress,
+                coverage=figures,
+                readings=readings,
             )
             scan.point_count = len(cloud)
         finally:

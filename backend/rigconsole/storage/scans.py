@@ -1,8 +1,9 @@
 """Scans in the console's SQLite database (the same WAL database as the event log).
 
 Every scan keeps its kind, parameters, start and end (wall time), duration on the devices'
-clock, status (running, complete, cancelled, failed), the arm pose it was taken at, reading and
-point counts and the points themselves (base frame, metres, float32 (N, 3) little-endian). The
+clock, status (running, complete, incomplete, cancelled, failed), its coverage of the pattern,
+the arm pose it was taken at, reading and point counts, its raw readings (float64 (N, 6)) and
+the points themselves (base frame, metres, float32 (N, 3) little-endian). The
 active map selection is one row: NULL means "the latest complete scan" (the default).
 A scan left "running" by a process that died is marked failed when the store opens, and
 listed in :attr:`ScanStore.interrupted` (the scan service logs an event for each).
@@ -37,7 +38,9 @@ SCHEMA = (
         progress REAL NOT NULL DEFAULT 0,
         message TEXT NOT NULL DEFAULT '',
         role TEXT NOT NULL DEFAULT 'system',
-        points BLOB
+        points BLOB,
+        coverage TEXT,
+        readings BLOB
     )""",
     """CREATE TABLE IF NOT EXISTS active_map (
         id INTEGER PRIMARY KEY CHECK (id = 1),
@@ -46,8 +49,9 @@ SCHEMA = (
 )
 _COLUMNS = (
     "id, kind, status, parameters, started_unix_s, ended_unix_s, duration_s, q_rad, "
-    "reading_count, point_count, message, role, progress"
+    "reading_count, point_count, message, role, progress, coverage"
 )
+READING_COLUMNS = 6  # t_s, pan_rad, tilt_rad, volts left, volts right, pass id (float32 each)
 
 
 @dataclass(frozen=True)
@@ -90,11 +94,17 @@ def _record(row: tuple[Any, ...]) -> ScanRecord:
         message=row[10],
         role=row[11],
         progress=float(row[12]),
+        extra={"coverage": json.loads(row[13])} if row[13] else {},
     )
 
 
 def points_to_blob(points_m: F64) -> bytes:
     return np.ascontiguousarray(np.asarray(points_m).reshape(-1, 3), dtype="<f4").tobytes()
+
+
+def _readings_blob(readings: F64) -> bytes:
+    rows = np.asarray(readings, dtype="<f8").reshape(-1, READING_COLUMNS)
+    return np.ascontiguousarray(rows).tobytes()
 
 
 def blob_to_points(blob: bytes | None) -> F64:
@@ -111,6 +121,9 @@ class ScanStore:
         columns = {row[1] for row in db.query("PRAGMA table_info(scans)")}
         if "progress" not in columns:  # a database from before progress was stored
             db.execute("ALTER TABLE scans ADD COLUMN progress REAL NOT NULL DEFAULT 0")
+        for name, kind in (("coverage", "TEXT"), ("readings", "BLOB")):  # before coverage
+            if name not in columns:
+                db.execute(f"ALTER TABLE scans ADD COLUMN {name} {kind}")
         # scans left "running" by a process that died: failed, and remembered for an event
         rows = db.query(
             "UPDATE scans SET status = 'failed', message = 'interrupted: the console stopped "
@@ -145,10 +158,15 @@ class ScanStore:
         duration_s: float | None,
         message: str = "",
         progress: float = 1.0,
+        coverage: dict[str, Any] | None = None,
+        readings: F64 | None = None,
     ) -> None:
+        """``readings`` (N, 6): the raw readings (READING_COLUMNS), kept so a scan can be
+        resumed and its map rebuilt; ``coverage``: mapping/coverage.py's figures."""
         self.db.execute(
             "UPDATE scans SET status = ?, ended_unix_s = ?, duration_s = ?, reading_count = ?, "
-            "point_count = ?, message = ?, points = ?, progress = ? WHERE id = ?",
+            "point_count = ?, message = ?, points = ?, progress = ?, coverage = ?, "
+            "readings = ? WHERE id = ?",
             (
                 status,
                 time.time(),
@@ -158,9 +176,23 @@ class ScanStore:
                 message,
                 points_to_blob(points_m),
                 progress,
+                None if coverage is None else json.dumps(coverage),
+                None if readings is None else _readings_blob(readings),
                 scan_id,
             ),
         )
+
+    def readings(self, scan_id: int) -> F64:
+        """(N, 6) raw readings of a finished scan (empty if none were kept)."""
+        rows = self.db.query("SELECT readings FROM scans WHERE id = ?", (scan_id,))
+        if not rows or not rows[0][0]:
+            return np.empty((0, READING_COLUMNS))
+        flat = np.frombuffer(rows[0][0], dtype="<f8")
+        return flat.reshape(-1, READING_COLUMNS).copy()
+
+    def reopen(self, scan_id: int) -> None:
+        """Mark a finished scan running again (it is being resumed)."""
+        self.db.execute("UPDATE scans SET status = 'running' WHERE id = ?", (scan_id,))
 
     def add_complete(
         self, kind: str, points_m: F64, parameters: dict[str, Any], role: str, message: str = ""

@@ -117,6 +117,24 @@ def cancel_scan(scan_id: ScanId, rig: RigDep, _role: AnyOperatorDep) -> dict[str
     return _record(rig, scan_id)
 
 
+@router.post(
+    "/scans/{scan_id}/resume",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=ScanStarted,
+    responses=errors(404, 409, 503),
+    dependencies=[rate_limited("scans")],
+)
+async def resume_scan(scan_id: ScanId, rig: RigDep, role: OperatorDep) -> ScanStarted:
+    """Rescan only the missing part of an ``incomplete`` scan (its ``coverage.missing``), at
+    the pose it was taken at; 409 ``scan_not_incomplete`` or ``scan_pose_changed`` otherwise."""
+    _record(rig, scan_id)
+    try:
+        await run_in_threadpool(rig.scanner.resume, scan_id, role.value)
+    except KeyError:  # deleted meanwhile
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"scan {scan_id} does not exist") from None
+    return ScanStarted(id=scan_id)
+
+
 @router.get(
     "/scans/{scan_id}/points",
     response_model=ScanPoints,
