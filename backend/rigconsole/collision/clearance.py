@@ -221,6 +221,11 @@ class VoxelGrid:
     def fine_per_cell(self) -> int:
         return int(self.inodes[_H_K])
 
+    def scratch(self) -> F64:
+        """This thread's scratch for the query kernels (``kernels.clear_batch_kernel``), for a
+        caller that runs them itself: candidate cells (2 Kc) and fine cells (k^3)."""
+        return self._scratch()
+
     def _scratch(self) -> F64:
         """This thread's scratch for the kernels: candidate cells (2 Kc) and fine cells (k^3)."""
         try:

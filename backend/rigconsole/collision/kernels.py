@@ -280,3 +280,5 @@ _search = _inline(_search_py)
 _clearance = _kernel(_clearance_py)
 _any_within = _inline(_any_within_py)
 _clear_batch = _kernel(_clear_batch_py)
+# the public seam other packages call (the planner's compiled edge check, planning/kernels.py)
+clear_batch_kernel = _clear_batch

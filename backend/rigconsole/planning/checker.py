@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -181,43 +182,32 @@ class StateChecker:
         out: F64 = qa + (qb - qa) * t
         return out
 
+    def kernel_args(self) -> tuple[Any, ...]:
+        """Everything ``kernels.edge_kernel`` takes after (qa, qb, n, mode), for this world
+        snapshot, these margins (with the between-samples slack) and this thread's scratch:
+        the compiled planner (fast_kernels.py) calls the edge kernel with it directly."""
+        grid = self.world.grid
+        floor = self.world.floor_z_m
+        return (
+            self._qmin, self._qmax, self._a, self._ca, self._sa, self._d, self._link,
+            self._p0l, self._p1l, self._radius_c, self._mask_c, self._pairs,
+            float(self.margins.world_m + self.resolution_m / 2),
+            float(self.margins.self_m + self.resolution_m),
+            grid.packed_m, grid.fnodes, grid.inodes, grid.scratch(),
+            -math.inf if floor is None else float(floor), self.world.scene.params,
+            self._qbuf, self._frames, self._p0buf, self._p1buf, self._okbuf, self._mid,
+            self._half,
+        )  # fmt: skip
+
     def _edge(self, qa: F64, qb: F64, n: int, mode: int) -> int:
         """The compiled whole-edge check (the same test as :meth:`valid` with slack, on the
         same samples as :meth:`edge_samples`): the invalid sample it found, or n + 1."""
-        grid = self.world.grid
-        floor = self.world.floor_z_m
         bad, checked = edge_kernel(
             np.ascontiguousarray(qa, dtype=np.float64),
             np.ascontiguousarray(qb, dtype=np.float64),
             n,
             mode,
-            self._qmin,
-            self._qmax,
-            self._a,
-            self._ca,
-            self._sa,
-            self._d,
-            self._link,
-            self._p0l,
-            self._p1l,
-            self._radius_c,
-            self._mask_c,
-            self._pairs,
-            float(self.margins.world_m + self.resolution_m / 2),
-            float(self.margins.self_m + self.resolution_m),
-            grid.packed_m,
-            grid.fnodes,
-            grid.inodes,
-            grid._scratch(),
-            -math.inf if floor is None else float(floor),
-            self.world.scene.params,
-            self._qbuf,
-            self._frames,
-            self._p0buf,
-            self._p1buf,
-            self._okbuf,
-            self._mid,
-            self._half,
+            *self.kernel_args(),
         )
         self.states_checked += int(checked)
         return int(bad)

@@ -15,7 +15,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from rigconsole.collision.kernels import _clear_batch as _world_clear_batch
+from rigconsole.collision.kernels import clear_batch_kernel as _world_clear_batch
 from rigconsole.collision.scene import scene_clear_one as _scene_clear
 from rigconsole.collision.self_fast import seg_seg as _seg_seg
 

@@ -21,6 +21,7 @@ from rigconsole.config import ArmConfig, GuardConfig, PlanningConfig
 from rigconsole.kinematics.arm import ArmKinematics, IKError
 from rigconsole.planning.checker import Margins, StateChecker
 from rigconsole.planning.errors import PlanConflict, PlanRefused
+from rigconsole.planning.fast import reuse_path, rrt_connect_fast, shortcut_fast
 from rigconsole.planning.rrt import RrtResult, RrtStats, path_length, rrt_connect, shortcut
 from rigconsole.planning.timing import Timed, time_path
 
@@ -130,13 +131,17 @@ def plan_motion(
     goal_label: str = "goal",
     kin: ArmKinematics | None = None,
     safe_without_map: bool = False,
+    compiled: bool = True,
+    previous_rad: F64 | None = None,
 ) -> Planned:
     """Plan from q_start to the nearest reachable of ``goals_rad`` (IK branches, in any order).
 
     Raises PlanRefused (goal in collision, no path in the budget) or PlanConflict (the start).
     With ``kin``, the trees start from the tool's retreat out of the goal (and the start):
     the way out of a shelf or a window is along the tool axis, which random sampling finds
-    slowly.
+    slowly. ``compiled``: the compiled search and shortcutting (fast.py; False: the Python
+    reference, rrt.py). ``previous_rad``: a previous plan's waypoints to one of these goals;
+    when it is still clear and the start joins it, the plan follows it (re-planning).
     """
     t0 = time.perf_counter()
     q_start = np.asarray(q_start_rad, dtype=np.float64)
@@ -146,11 +151,17 @@ def plan_motion(
         return _unmapped_line(checker, guard, cfg, q_start, goals_rad, limits, goal_label,
                               safe_without_map, t0, rng)  # fmt: skip
     valid, n_goals = _valid_goals(checker, q_start, goals_rad, goal_label)
-    result = _search(checker, cfg, q_start, valid, kin, rng, t0)
+    reused = _reuse(checker, q_start, valid, previous_rad) if compiled else None
+    if reused is not None:
+        stats = RrtStats(states_checked=checker.states_checked, time_s=time.perf_counter() - t0)
+        tried = [{"goal_configurations": len(valid), "reused": True, **stats.__dict__}]
+        return _finish(checker, cfg, q_start, reused[-1], reused, limits, stats, tried, t0, rng,
+                       compiled=True)  # fmt: skip
+    result = _search(checker, cfg, q_start, valid, kin, rng, t0, compiled)
     tried = [{"goal_configurations": len(valid), **result.stats.__dict__}]
     if result.path is not None:
         return _finish(checker, cfg, q_start, result.path[-1], result.path, limits, result.stats,
-                       tried, t0, rng)  # fmt: skip
+                       tried, t0, rng, compiled=compiled)  # fmt: skip
     budget = cfg.time_budget_s
     raise PlanRefused(
         "no_path",
@@ -182,19 +193,32 @@ def _valid_goals(
     )
 
 
+def _reuse(
+    checker: StateChecker, q_start: F64, valid: list[F64], previous_rad: F64 | None
+) -> list[F64] | None:
+    """The previous path from q_start, if it still ends at one of the valid goals."""
+    if previous_rad is None or len(previous_rad) < 2:
+        return None
+    end = np.asarray(previous_rad[-1], dtype=np.float64)
+    if not any(np.array_equal(end, g) for g in valid):
+        return None
+    return reuse_path(checker, q_start, np.asarray(previous_rad, dtype=np.float64))
+
+
 def _search(
     checker: StateChecker, cfg: PlanningConfig, q_start: F64, valid: list[F64],
-    kin: ArmKinematics | None, rng: np.random.Generator, t0: float,
+    kin: ArmKinematics | None, rng: np.random.Generator, t0: float, compiled: bool = True,
 ) -> RrtResult:  # fmt: skip
     """The straight edge first; then RRT-Connect seeded with the retreat chains."""
-    direct = rrt_connect(checker, q_start, valid, step_m=cfg.step_m, time_budget_s=0.0,
+    search = rrt_connect_fast if compiled else rrt_connect
+    direct = search(checker, q_start, valid, step_m=cfg.step_m, time_budget_s=0.0,
                          max_nodes=1, rng=rng)  # fmt: skip
     if direct.path is not None:
         return direct
     chains = [retreat_chain(checker, kin, g) for g in valid] if kin is not None else None
     start_chain = retreat_chain(checker, kin, q_start) if kin is not None else None
     left = max(cfg.time_budget_s - (time.perf_counter() - t0), 1e-3)
-    return rrt_connect(checker, q_start, valid, step_m=cfg.step_m, time_budget_s=left,
+    return search(checker, q_start, valid, step_m=cfg.step_m, time_budget_s=left,
                        max_nodes=cfg.max_nodes, rng=rng, start_chain=start_chain,
                        goal_chains=chains, try_direct=False)  # fmt: skip
 
@@ -249,9 +273,11 @@ def _finish(
     t0: float,
     rng: np.random.Generator,
     shortcut_rounds: int | None = None,
+    compiled: bool = True,
 ) -> Planned:
     rounds = cfg.shortcut_rounds if shortcut_rounds is None else shortcut_rounds
-    smooth = shortcut(checker, path, rounds=rounds, rng=rng) if rounds else list(path)
+    smooth_fn = shortcut_fast if compiled else shortcut
+    smooth = smooth_fn(checker, path, rounds=rounds, rng=rng) if rounds else list(path)
     timed = time_path(
         smooth,
         v_max_rad_s=limits.v_max_rad_s,

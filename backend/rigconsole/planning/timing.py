@@ -47,6 +47,22 @@ def _segment(q0: F64, q1: F64, v_max: F64, a_max: F64, j_max: F64) -> Trajectory
     return traj
 
 
+def _positions(traj: Trajectory, k: int, t_s: F64) -> F64:
+    """Joint k's position at the times t_s, from the profile's phases (constant jerk each)
+    in one numpy pass; :meth:`Trajectory.at_time` per sample (the reference, ~3 us a call)
+    where the profile has a brake or acceleration pre-phase (never from rest)."""
+    prof = traj.profiles[0][k]
+    if prof.brake.duration > 0 or prof.accel.duration > 0:
+        return np.array([traj.at_time(float(t))[0][k] for t in t_s])
+    dur = np.asarray(prof.t)
+    start = np.concatenate([[0.0], np.cumsum(dur)[:-1]])
+    i = np.clip(np.searchsorted(start, t_s, side="right") - 1, 0, len(dur) - 1)
+    dt = t_s - start[i]
+    p, v, a, j = (np.asarray(x)[i] for x in (prof.p[:-1], prof.v[:-1], prof.a[:-1], prof.j))
+    out: F64 = p + dt * (v + dt * (a / 2 + dt * j / 6))
+    return out
+
+
 def time_path(
     waypoints_rad: list[F64] | F64,
     *,
@@ -73,7 +89,7 @@ def time_path(
         duration = float(traj.duration)
         n = max(1, int(np.ceil(duration / dt_s - 1e-9)))
         local = np.minimum(np.arange(1, n + 1) * dt_s, duration)
-        s = np.array([(traj.at_time(float(t))[0][k] - q0[k]) / delta[k] for t in local])
+        s = (_positions(traj, k, local) - q0[k]) / delta[k]
         s = np.clip(s, 0.0, 1.0)
         s[-1] = 1.0
         qs.append(q0 + s[:, None] * delta)
