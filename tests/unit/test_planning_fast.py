@@ -75,14 +75,16 @@ def test_the_fast_check_uses_the_slack_margins_and_counts_states() -> None:
 
 
 def test_the_reference_mode_plans_the_same_path(monkeypatch: pytest.MonkeyPatch) -> None:
-    """fast=False routes every edge through valid(): the same searches, the same answer."""
+    """fast=False routes every edge through valid(): the same searches, the same answer (the
+    Python reference search, rrt.py, which takes the checker as given)."""
     world = world_for("wall_gap", spacing_m=0.01)
     qs = random_valid(checker_for(world), np.random.default_rng(13), 2)
     plans = []
     for fast in (True, False):
         monkeypatch.setattr(planner, "StateChecker", functools.partial(StateChecker, fast=fast))
         plans.append(plan_motion(CFG.arm, CFG.guard, CFG.planning, CAPS, world, qs[0], [qs[1]],
-                                 LIMITS, rng=np.random.default_rng(5), kin=KIN))  # fmt: skip
+                                 LIMITS, rng=np.random.default_rng(5), kin=KIN,
+                                 compiled=False))  # fmt: skip
     np.testing.assert_array_equal(plans[0].waypoints_rad, plans[1].waypoints_rad)
     assert plans[0].stats.iterations == plans[1].stats.iterations
     assert plans[0].stats.states_checked <= plans[1].stats.states_checked

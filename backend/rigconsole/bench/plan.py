@@ -5,15 +5,18 @@ through, a shelf with the goal between two boards), about 1e5 map points, ``pair
 start/goal pairs, both collision-free (the goals of the last two scenes are TCP poses through
 the window / into the shelf, every IK branch a candidate). Each pair is solved by
 
-- ours: ``plan_motion`` (RRT-Connect, whole-edge batched checks, retreat seeds, shortcutting,
-  ruckig timing); the time is the whole plan;
+- ours: ``plan_motion`` (the compiled RRT-Connect with lazy edges, retreat seeds, compiled
+  shortcutting, ruckig timing); the time is the whole plan;
+- ours again, re-planning: from a start 0.02-0.05 rad from the first one (a valid one) to the
+  same goals, given the first plan's path (``previous_rad``), as the operator page re-plans;
 - OMPL 2.0 RRTConnect through its Python bindings, its validity checker the very same state
   check (``StateChecker.valid``: same margins, same compiled kernels) called per state, the
   motion resolution chosen so no capsule point moves more than ours between checked states.
 
 A pair counts as solvable when either planner solved it in the budget ("connected": there is a
-path). The final paths are checked densely (every edge-resolution step) with the brute-force
-reference (``clearance_brute``, all points near the capsules). Ratios are OMPL / ours on the
+path). Every returned plan's final, time-parameterised path is checked densely (every
+edge-resolution step between its samples) by brute force (plan_check.py: every point near the
+capsules). Ratios are OMPL / ours on the
 pairs both solved, medians, measured in this run.
 """
 
@@ -27,16 +30,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rigconsole.collision import CapsuleModel, CollisionWorld, clearance_brute
+from rigconsole.bench.plan_check import path_min_clearance
+from rigconsole.collision import CapsuleModel, CollisionWorld
 from rigconsole.config import ConsoleConfig, load_config
 from rigconsole.kinematics import ArmKinematics, IKError
 from rigconsole.planning.checker import StateChecker
 from rigconsole.planning.errors import PlanRefused
-from rigconsole.planning.planner import Limits, dense_states, margins_for, plan_motion
+from rigconsole.planning.planner import Limits, Planned, margins_for, plan_motion
 from rigconsole.planning.scenes import SCENES, goal_region, scene_points
 
 F64 = NDArray[np.float64]
-_CROP_PAD_M = 0.15  # brute force over points within this of a state's capsules (box test)
+_NEAR_RAD = (0.02, 0.05)  # a re-plan's start is this far (max over joints) from the first
 
 
 def _valid_random(checker: StateChecker, rng: np.random.Generator) -> F64:
@@ -62,29 +66,6 @@ def _goal_set(
         ok = [b for b in branches if bool(checker.valid(b[None])[0])]
         if ok:
             return ok
-
-
-def _brute_min(
-    checker: StateChecker, points: F64, waypoints: F64, floor_z_m: float | None
-) -> float:
-    """Smallest clearance over the path's checked states, every state against every point
-    that could be within reach (brute force): a point outside the capsule ends' box grown by
-    the pad is farther than pad - radius, which exceeds every margin here."""
-    caps = checker.capsules
-    states = dense_states(checker, waypoints)
-    p0, p1 = caps.segments(states)
-    ends = np.concatenate([p0[:, caps.world_mask], p1[:, caps.world_mask]], axis=1)
-    lo, hi = ends.min(axis=(0, 1)) - _CROP_PAD_M, ends.max(axis=(0, 1)) + _CROP_PAD_M
-    pts = points[np.all((points >= lo) & (points <= hi), axis=1)]
-    far = _CROP_PAD_M - float(np.max(caps.radius_m[caps.world_mask]))
-    best = math.inf
-    for i in range(len(states)):
-        e_lo, e_hi = ends[i].min(axis=0) - _CROP_PAD_M, ends[i].max(axis=0) + _CROP_PAD_M
-        near = pts[np.all((pts >= e_lo) & (pts <= e_hi), axis=1)]
-        res = clearance_brute(near, p0[i], p1[i], caps.radius_m, mask=caps.world_mask,
-                              floor_z_m=floor_z_m)  # fmt: skip
-        best = min(best, res.clearance_m, far)
-    return best
 
 
 class _Ompl:
@@ -144,6 +125,35 @@ def _stats_ms(values: list[float]) -> dict[str, float | None]:
             "max_ms": float(np.max(a))}  # fmt: skip
 
 
+def _timed_plan(
+    cfg: ConsoleConfig, pcfg: Any, caps: CapsuleModel, world: CollisionWorld, q_start: F64,
+    goals: list[F64], limits: Limits, rng: np.random.Generator, kin: ArmKinematics,
+    previous_rad: F64 | None = None,
+) -> tuple[Planned | None, float]:  # fmt: skip
+    t0 = time.perf_counter()
+    try:
+        plan = plan_motion(cfg.arm, cfg.guard, pcfg, caps, world, q_start, goals, limits,
+                           rng=rng, kin=kin, previous_rad=previous_rad)  # fmt: skip
+    except PlanRefused:
+        plan = None
+    return plan, time.perf_counter() - t0
+
+
+def _replan(
+    cfg: ConsoleConfig, pcfg: Any, caps: CapsuleModel, world: CollisionWorld,
+    checker: StateChecker, plan: Planned, goals: list[F64], limits: Limits,
+    rng: np.random.Generator, kin: ArmKinematics,
+) -> tuple[Planned | None, float]:  # fmt: skip
+    """The same goals from a valid start near the first plan's, given its path."""
+    for _ in range(50):
+        dq = rng.uniform(-1, 1, 5)
+        q_near = plan.q_start_rad + dq / np.max(np.abs(dq)) * rng.uniform(*_NEAR_RAD)
+        if bool(checker.valid(q_near[None], slack=False)[0]):
+            return _timed_plan(cfg, pcfg, caps, world, q_near, goals, limits, rng, kin,
+                               previous_rad=plan.waypoints_rad)  # fmt: skip
+    return None, math.nan
+
+
 def _scene(cfg: ConsoleConfig, scene: str, pairs: int, spacing_m: float, budget_s: float,
            seed: int, use_ompl: bool) -> dict[str, Any]:  # fmt: skip
     rng = np.random.default_rng(seed)
@@ -159,18 +169,13 @@ def _scene(cfg: ConsoleConfig, scene: str, pairs: int, spacing_m: float, budget_
     limits = Limits(v_max, a_max, 1 / cfg.servo.rate_hz)
     ompl = _Ompl(checker) if use_ompl else None
     ours_t, ompl_t, both_ours, both_ompl, raw_len, len_after = [], [], [], [], [], []
+    states, replan_t = [], []
     solved = ompl_solved = solvable = direct = 0
     min_clear = math.inf
     for _ in range(pairs):
         q_start = _valid_random(checker, rng)
         goals = _goal_set(scene, checker, kin, rng)
-        t0 = time.perf_counter()
-        try:
-            plan = plan_motion(cfg.arm, cfg.guard, pcfg, caps, world, q_start, goals, limits,
-                               rng=rng, kin=kin)  # fmt: skip
-        except PlanRefused:
-            plan = None
-        t_ours = time.perf_counter() - t0
+        plan, t_ours = _timed_plan(cfg, pcfg, caps, world, q_start, goals, limits, rng, kin)
         ok_ompl, t_ompl = ompl.solve(q_start, goals, budget_s) if ompl else (False, math.nan)
         solvable += int(plan is not None or ok_ompl)
         ompl_solved += int(ok_ompl)
@@ -180,8 +185,15 @@ def _scene(cfg: ConsoleConfig, scene: str, pairs: int, spacing_m: float, budget_
             ours_t.append(t_ours)
             raw_len.append(plan.raw_length_rad)
             len_after.append(plan.length_rad)
-            min_clear = min(min_clear, _brute_min(checker, pts, plan.waypoints_rad,
-                                                  cfg.guard.floor_z_m))  # fmt: skip
+            states.append(plan.states_checked)
+            min_clear = min(min_clear, path_min_clearance(checker, pts, plan.timed.q_rad,
+                                                          cfg.guard.floor_z_m))  # fmt: skip
+            again, t_again = _replan(cfg, pcfg, caps, world, checker, plan, goals, limits, rng,
+                                     kin)  # fmt: skip
+            if again is not None:
+                replan_t.append(t_again)
+                min_clear = min(min_clear, path_min_clearance(checker, pts, again.timed.q_rad,
+                                                              cfg.guard.floor_z_m))  # fmt: skip
         if ok_ompl:
             ompl_t.append(t_ompl)
         if plan is not None and ok_ompl:
@@ -197,7 +209,11 @@ def _scene(cfg: ConsoleConfig, scene: str, pairs: int, spacing_m: float, budget_
         "path_length_smoothed_rad_median": float(np.median(len_after)) if len_after else None,
         "min_path_clearance_m": min_clear if math.isfinite(min_clear) else None,
         "margin_m": margins.world_m,
+        "states_checked_median": float(np.median(states)) if states else None,
+        "replan_ms_median": float(np.median(replan_t) * 1000) if replan_t else None,
+        "replans": len(replan_t),
         "time_budget_s": budget_s, "_ours_s": ours_t, "_both": (both_ours, both_ompl),
+        "_states": states, "_replan_s": replan_t,
     }  # fmt: skip
 
 
@@ -213,11 +229,15 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
     # compile (or load) every kernel outside the timed part
     _scene(cfg, "wall_pipe", 2, 0.02, 0.2, 99, use_ompl)
     all_ours: list[float] = []
+    all_states: list[int] = []
+    all_replan: list[float] = []
     all_both: tuple[list[float], list[float]] = ([], [])
     rows = []
     for k, scene in enumerate(SCENES):
         row = _scene(cfg, scene, pairs, spacing, budget, k, use_ompl)
         all_ours += row.pop("_ours_s")
+        all_states += row.pop("_states")
+        all_replan += row.pop("_replan_s")
         both = row.pop("_both")
         all_both[0].extend(both[0])
         all_both[1].extend(both[1])
@@ -226,8 +246,12 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
     solved = sum(r["solved"] for r in rows)
     solvable = sum(r["solvable"] for r in rows)
     yield {
-        "bench": "plan", "quick": quick, "scenes": len(rows), "pairs": solvable,
+        "bench": "plan", "quick": quick, "pairs": solvable,
+        "scenes": {r["scene"]: {"median_ms": r["median_ms"], "p95_ms": r["p95_ms"],
+                                "success": r["success_rate"]} for r in rows},
         "success_rate": solved / max(1, solvable), **_stats_ms(all_ours),
+        "states_checked_median": float(np.median(all_states)) if all_states else None,
+        "replan_ms_median": float(np.median(all_replan) * 1000) if all_replan else None,
         "ompl": "RRTConnect, Python per-state validity checker" if use_ompl else "not installed",
         "ratio_vs_ompl": (float(np.median(all_both[1]) / np.median(all_both[0]))
                           if all_both[0] else None),

@@ -30,6 +30,7 @@ from rigconsole.planning.fast_kernels import (
     shortcut_kernel,
 )
 from rigconsole.planning.rrt import RrtResult, RrtStats
+from rigconsole.planning.timing import time_path
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -92,7 +93,7 @@ def rrt_connect_fast(
 ) -> RrtResult:
     """rrt.rrt_connect with the whole loop compiled (fast_kernels.rrt_chunk)."""
     t0 = time.perf_counter()
-    stats = RrtStats()
+    stats = RrtStats(planner="compiled")
     checked0 = checker.states_checked
     for q_goal in goals if try_direct else []:
         if checker.edge_free(q_start, q_goal):
@@ -165,4 +166,14 @@ def reuse_path(checker: StateChecker, q_start: F64, previous: F64) -> list[F64] 
     return [np.asarray(q_start, dtype=np.float64).copy(), *(q.copy() for q in prev[i:])]
 
 
-__all__ = ["CONNECTED", "reuse_path", "rrt_connect_fast", "shortcut_fast"]
+def warm_compiled(checker: StateChecker) -> None:
+    """Compile (or load) the compiled planner's kernels (search, shortcuts, re-planning) and
+    the timing's, on a tiny query: the first plan an operator asks for is not the slow one."""
+    rng = np.random.default_rng(0)
+    q0, q1 = np.zeros(5), np.full(5, 0.01)
+    rrt_connect_fast(checker, q0, [q1], step_m=0.4, time_budget_s=1.0, max_nodes=100, rng=rng,
+                     try_direct=False)  # fmt: skip
+    shortcut_fast(checker, [q0, 0.5 * q1, q1], rounds=2, rng=rng)
+    reuse_path(checker, q0, np.array([0.5 * q1, q1]))
+    time_path([q0, q1], v_max_rad_s=np.ones(5), a_max_rad_s2=np.ones(5), jerk_time_s=0.05,
+              dt_s=0.01)  # fmt: skip

@@ -66,7 +66,8 @@ def _travel_py(qa: F64, qb: F64, w: F64) -> float:
 
 def _count_py(qa: F64, qb: F64, w: F64, res_m: float) -> int:
     """checker.edge_count: n, the edge is checked at n + 1 states."""
-    return max(1, math.ceil(_travel(qa, qb, w) / res_m))
+    n: int = max(1, math.ceil(_travel(qa, qb, w) / res_m))
+    return n
 
 
 def _nearest_py(nodes: F64, n: int, q: F64, w: F64, flags: I64) -> int:
@@ -227,7 +228,7 @@ def _shortcut_py(
     """rrt.shortcut compiled: greedy vertex shortcutting, then ``rounds`` random shortcuts
     between points on the path's edges, each replacement edge checked whole. ``path`` (cap, 5)
     holds k waypoints and receives the result (returns its length); cap >= k + rounds + 1."""
-    m = _greedy(path, k, tmp, w, res_m, st, g)
+    m: int = _greedy(path, k, tmp, w, res_m, st, g)
     for i in range(m):
         for j in range(5):
             path[i, j] = tmp[i, j]

@@ -51,6 +51,7 @@ class Planned:
     planning_time_s: float
     stats: RrtStats
     tried: list[dict[str, Any]] = field(default_factory=list)
+    states_checked: int = 0  # every state this plan checked (goals, search, shortcuts)
 
     @property
     def duration_s(self) -> float:
@@ -153,7 +154,8 @@ def plan_motion(
     valid, n_goals = _valid_goals(checker, q_start, goals_rad, goal_label)
     reused = _reuse(checker, q_start, valid, previous_rad) if compiled else None
     if reused is not None:
-        stats = RrtStats(states_checked=checker.states_checked, time_s=time.perf_counter() - t0)
+        stats = RrtStats(states_checked=checker.states_checked, planner="compiled",
+                         time_s=time.perf_counter() - t0)  # fmt: skip
         tried = [{"goal_configurations": len(valid), "reused": True, **stats.__dict__}]
         return _finish(checker, cfg, q_start, reused[-1], reused, limits, stats, tried, t0, rng,
                        compiled=True)  # fmt: skip
@@ -298,6 +300,7 @@ def _finish(
         elapsed,
         stats,
         tried,
+        checker.states_checked,
     )
 
 

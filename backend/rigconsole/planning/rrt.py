@@ -35,6 +35,7 @@ class RrtStats:
     time_s: float = 0.0
     timed_out: bool = False
     node_limit: bool = False
+    planner: str = "reference"  # "compiled": fast.py's search (what the plan service runs)
 
 
 @dataclass

@@ -31,7 +31,7 @@ class Timed:
     dt_s: float
 
 
-def _segment(q0: F64, q1: F64, v_max: F64, a_max: F64, j_max: F64) -> Trajectory:
+def segment_profile(q0: F64, q1: F64, v_max: F64, a_max: F64, j_max: F64) -> Trajectory:
     otg = Ruckig(5)
     inp = InputParameter(5)
     inp.current_position = q0.tolist()
@@ -47,7 +47,7 @@ def _segment(q0: F64, q1: F64, v_max: F64, a_max: F64, j_max: F64) -> Trajectory
     return traj
 
 
-def _positions(traj: Trajectory, k: int, t_s: F64) -> F64:
+def profile_positions(traj: Trajectory, k: int, t_s: F64) -> F64:
     """Joint k's position at the times t_s, from the profile's phases (constant jerk each)
     in one numpy pass; :meth:`Trajectory.at_time` per sample (the reference, ~3 us a call)
     where the profile has a brake or acceleration pre-phase (never from rest)."""
@@ -84,12 +84,12 @@ def time_path(
         delta = q1 - q0
         if not np.any(np.abs(delta) > 1e-12):
             continue
-        traj = _segment(q0, q1, v_max_rad_s, a_max_rad_s2, j_max)
+        traj = segment_profile(q0, q1, v_max_rad_s, a_max_rad_s2, j_max)
         k = int(np.argmax(np.abs(delta)))
         duration = float(traj.duration)
         n = max(1, int(np.ceil(duration / dt_s - 1e-9)))
         local = np.minimum(np.arange(1, n + 1) * dt_s, duration)
-        s = (_positions(traj, k, local) - q0[k]) / delta[k]
+        s = (profile_positions(traj, k, local) - q0[k]) / delta[k]
         s = np.clip(s, 0.0, 1.0)
         s[-1] = 1.0
         qs.append(q0 + s[:, None] * delta)

@@ -30,6 +30,7 @@ from rigconsole.core.state import PlanRun
 from rigconsole.errors import Conflict, Refused
 from rigconsole.planning.checker import Margins, StateChecker
 from rigconsole.planning.errors import PlanConflict
+from rigconsole.planning.fast import warm_compiled
 from rigconsole.planning.goals import Goal, goal_candidates, ptu_goal
 from rigconsole.planning.planner import Limits, Planned, margins_for, path_clearance, plan_motion
 from rigconsole.storage.plans import PlanStore
@@ -73,6 +74,8 @@ class PlanService:
         self._run: _Run | None = None
         self._last: _Entry | None = None
         self._count = 0
+        # the last plan's goal and path: a re-plan to the same goal starts from it (fast.py)
+        self._previous: tuple[dict[str, Any], F64] | None = None
         self.params = ServoParams.from_config(rig.cfg.arm, rig.cfg.servo)
         self._closing = threading.Event()
         self._watcher = threading.Thread(target=self._watch, name="plan-watcher", daemon=True)
@@ -156,6 +159,8 @@ class PlanService:
         world = rig.world.current()
         self._count += 1
         rng = np.random.default_rng(self._count)
+        prev = self._previous
+        previous = prev[1] if prev is not None and prev[0] == goal.as_dict() else None
         planned = plan_motion(
             rig.cfg.arm,
             rig.cfg.guard,
@@ -170,7 +175,9 @@ class PlanService:
             kin=rig.kin,
             safe_without_map=goal.pose is not None
             and goal.pose in rig.cfg.guard.safe_without_map_poses,
+            previous_rad=previous,
         )
+        self._previous = (goal.as_dict(), planned.waypoints_rad)
         ptu = ptu_goal(goal, rig.kin, planned.q_goal_rad, rig.cfg.arm.ptu_mount, rig.ptu_limits_rad)
         checker = StateChecker(
             rig.cfg.arm, rig.capsules, world, planned.margins, rig.cfg.planning.edge_resolution_m
@@ -387,3 +394,4 @@ def warm_planner(cfg: ConsoleConfig, capsules: CapsuleModel, world: CollisionWor
     checker.valid(np.zeros((2, 5)))
     checker.self_clearance(np.zeros((1, 5)))
     checker.edge_free(np.zeros(5), np.full(5, 0.01))  # the compiled whole-edge check
+    warm_compiled(checker)  # the compiled planner's kernels
