@@ -67,6 +67,7 @@ def test_a_plan_is_previewed_then_executed_to_the_goal_without_contact(client: T
                 "min_clearance_m", "margin_m", "tcp_path_m"):  # fmt: skip
         assert key in plan
     assert plan["status"] == "planned" and plan["map_id"] == MAP_ID
+    assert plan["tried"][0]["planner"] == "compiled"  # the compiled planner (planning/fast.py)
     assert plan["min_clearance_m"] is None or plan["min_clearance_m"] >= plan["margin_m"]
     assert client.get(f"/api/plans/{plan['id']}", headers=SUP).json()["id"] == plan["id"]
     r = client.post(f"/api/plans/{plan['id']}/execute", headers=OP)
@@ -87,6 +88,17 @@ def test_a_plan_made_against_an_older_map_is_refused(client: TestClient) -> None
     r = client.post(f"/api/plans/{plan['id']}/execute", headers=OP)
     assert r.status_code == 409 and r.json()["error"] == "stale_map"
     assert "map version" in r.json()["detail"]
+
+
+def test_a_replan_to_the_same_goal_after_a_map_change_follows_the_previous_path(
+    client: TestClient,
+) -> None:
+    first = _plan(client, {"pose": "home"})
+    _load_map(client)  # the operator page re-plans after a map change
+    again = _plan(client, {"pose": "home"})
+    assert again["tried"][0].get("reused") is True and again["tried"][0]["planner"] == "compiled"
+    assert again["q_goal_rad"] == first["q_goal_rad"] and again["map_id"] == MAP_ID
+    assert again["min_clearance_m"] is None or again["min_clearance_m"] >= again["margin_m"]
 
 
 def test_a_plan_from_a_configuration_the_arm_has_left_is_refused(client: TestClient) -> None:

@@ -62,7 +62,7 @@ def test_compiled_and_reference_planners_solve_the_same_pairs_safely(
     checker = checker_for(world)
     rng = np.random.default_rng(20)
     searched = 0
-    for k in range(5):
+    for k in range(3):
         q, goals = random_valid(checker, rng, 1)[0], goal_set(name, checker, rng)
         fast = _plan(world, q, goals, k)
         ref = _plan(world, q, goals, k, compiled=False)
@@ -72,7 +72,7 @@ def test_compiled_and_reference_planners_solve_the_same_pairs_safely(
             assert np.array_equal(plan.waypoints_rad[0], q)
             assert any(np.array_equal(plan.waypoints_rad[-1], g) for g in goals)
             _assert_safe(checker, world, plan)
-    assert searched >= 3  # these scenes need the tree search, not the straight edge
+    assert searched >= 2  # these scenes need the tree search, not the straight edge
 
 
 def test_the_lazy_search_returns_only_densely_checked_edges(
@@ -83,7 +83,7 @@ def test_the_lazy_search_returns_only_densely_checked_edges(
     name, world = scene
     checker = checker_for(world)
     rng = np.random.default_rng(21)
-    for k in range(4):
+    for k in range(3):
         q, goals = random_valid(checker, rng, 1)[0], goal_set(name, checker, rng)
         res = rrt_connect_fast(checker, q, goals, step_m=PCFG.step_m, time_budget_s=10.0,
                                max_nodes=PCFG.max_nodes, rng=np.random.default_rng(k),

@@ -153,12 +153,13 @@ def plan_motion(
                               safe_without_map, t0, rng)  # fmt: skip
     valid, n_goals = _valid_goals(checker, q_start, goals_rad, goal_label)
     reused = _reuse(checker, q_start, valid, previous_rad) if compiled else None
-    if reused is not None:
+    if reused is not None:  # already shortcut: only the greedy pass over the joined path
+        reused = shortcut_fast(checker, reused, rounds=0, rng=rng)
         stats = RrtStats(states_checked=checker.states_checked, planner="compiled",
                          time_s=time.perf_counter() - t0)  # fmt: skip
         tried = [{"goal_configurations": len(valid), "reused": True, **stats.__dict__}]
         return _finish(checker, cfg, q_start, reused[-1], reused, limits, stats, tried, t0, rng,
-                       compiled=True)  # fmt: skip
+                       shortcut_rounds=0)  # fmt: skip
     result = _search(checker, cfg, q_start, valid, kin, rng, t0, compiled)
     tried = [{"goal_configurations": len(valid), **result.stats.__dict__}]
     if result.path is not None:
