@@ -148,7 +148,7 @@ def _replan(
     for _ in range(50):
         dq = rng.uniform(-1, 1, 5)
         q_near = plan.q_start_rad + dq / np.max(np.abs(dq)) * rng.uniform(*_NEAR_RAD)
-        if bool(checker.valid(q_near[None], slack=False)[0]):
+        if bool(checker.valid(q_near[None])[0]):  # with slack: the margins are not relaxed
             return _timed_plan(cfg, pcfg, caps, world, q_near, goals, limits, rng, kin,
                                previous_rad=plan.waypoints_rad)  # fmt: skip
     return None, math.nan
