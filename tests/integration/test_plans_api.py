@@ -73,7 +73,8 @@ def test_a_plan_is_previewed_then_executed_to_the_goal_without_contact(client: T
     r = client.post(f"/api/plans/{plan['id']}/execute", headers=OP)
     assert r.status_code == 202 and r.json()["status"] == "executing"
     wait_for(lambda: _state(client)["plan"]["progress"] > 0.1)
-    assert _finished(client, plan["id"])["status"] == "complete"
+    done = _finished(client, plan["id"])
+    assert done["status"] == "complete", done["reason"]
     s = _state(client)
     assert s["plan"]["status"] == "complete" and s["plan"]["progress"] == 1.0
     assert np.allclose(s["robot"]["q_rad"], plan["q_goal_rad"], atol=3e-3)

@@ -149,21 +149,22 @@ def shortcut_fast(
 
 def reuse_path(checker: StateChecker, q_start: F64, previous: F64) -> list[F64] | None:
     """Re-planning: a path from q_start along a previous plan's path (to the same goal), or
-    None. Every edge of the previous path is checked again in this world (the map may have
-    changed), then q_start joins it at the last waypoint it reaches with a clear edge."""
+    None. q_start joins the previous path at its last waypoint that q_start reaches with a
+    clear edge (from the goal end backwards: the shortest join), then every edge of the path
+    from there on is checked again in this world (the map may have changed)."""
     prev = np.ascontiguousarray(previous, dtype=np.float64)
     w, res, st = np.ascontiguousarray(checker.weights), checker.resolution_m, _state()
     g = checker.kernel_args()
+    q = np.ascontiguousarray(q_start, dtype=np.float64)
     try:
-        if len(prev) < 1 or not path_free_kernel(prev, len(prev), w, res, st, g):
-            return None
-        i = int(join_kernel(np.ascontiguousarray(q_start, dtype=np.float64), prev, len(prev),
-                            w, res, st, g))  # fmt: skip
+        i = int(join_kernel(q, prev, len(prev), w, res, st, g)) if len(prev) else -1
+        tail = np.ascontiguousarray(prev[max(i, 0) :])
+        ok = i >= 0 and bool(path_free_kernel(tail, len(tail), w, res, st, g))
     finally:
         checker.states_checked += int(st[ST_CHECKED])
-    if i < 0:
+    if not ok:
         return None
-    return [np.asarray(q_start, dtype=np.float64).copy(), *(q.copy() for q in prev[i:])]
+    return [q.copy(), *(p.copy() for p in tail)]
 
 
 def warm_compiled(checker: StateChecker) -> None:

@@ -153,8 +153,7 @@ def plan_motion(
                               safe_without_map, t0, rng)  # fmt: skip
     valid, n_goals = _valid_goals(checker, q_start, goals_rad, goal_label)
     reused = _reuse(checker, q_start, valid, previous_rad) if compiled else None
-    if reused is not None:  # already shortcut: only the greedy pass over the joined path
-        reused = shortcut_fast(checker, reused, rounds=0, rng=rng)
+    if reused is not None:  # already shortcut, joined at its farthest visible waypoint
         stats = RrtStats(states_checked=checker.states_checked, planner="compiled",
                          time_s=time.perf_counter() - t0)  # fmt: skip
         tried = [{"goal_configurations": len(valid), "reused": True, **stats.__dict__}]
