@@ -87,7 +87,7 @@ def _time_compiled(world: CollisionWorld, p0: F64, p1: F64, model: CapsuleModel)
     """The compiled query alone (0.1 m horizon), arguments prepared: what the API adds is
     argument checks and building the ClearanceResult."""
     grid = world.grid
-    out, scratch = np.empty(model.n_capsules + 3), grid._scratch()
+    out, scratch = np.empty(model.n_capsules + 3), grid.scratch()
     args = (grid.packed_m, grid.fnodes, grid.inodes)
     radius, mask = model.radius_m, model.world_mask
     times: list[int] = []
