@@ -34,3 +34,8 @@ def pytest_sessionstart(session: object) -> None:
     guard(rest, rest, np.zeros(5), ServoParams.from_config(cfg.arm, cfg.servo))
     warm_planner(cfg, capsules, holder.current())
     sampling_gap_m(np.random.default_rng(0).uniform(0, 1, (64, 3)), g.map_max_gap_m)
+    from rigconsole.bench.plan_check import min_clearance_kernel  # the plans' brute force
+
+    ends = np.zeros((1, capsules.n_capsules, 3))
+    min_clearance_kernel(np.zeros((1, 3)), ends, ends + 0.1, capsules.radius_m,
+                         capsules.world_mask, 0.0, 0.15)  # fmt: skip
