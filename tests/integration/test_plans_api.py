@@ -67,12 +67,14 @@ def test_a_plan_is_previewed_then_executed_to_the_goal_without_contact(client: T
                 "min_clearance_m", "margin_m", "tcp_path_m"):  # fmt: skip
         assert key in plan
     assert plan["status"] == "planned" and plan["map_id"] == MAP_ID
+    assert plan["tried"][0]["planner"] == "compiled"  # the compiled planner (planning/fast.py)
     assert plan["min_clearance_m"] is None or plan["min_clearance_m"] >= plan["margin_m"]
     assert client.get(f"/api/plans/{plan['id']}", headers=SUP).json()["id"] == plan["id"]
     r = client.post(f"/api/plans/{plan['id']}/execute", headers=OP)
     assert r.status_code == 202 and r.json()["status"] == "executing"
     wait_for(lambda: _state(client)["plan"]["progress"] > 0.1)
-    assert _finished(client, plan["id"])["status"] == "complete"
+    done = _finished(client, plan["id"])
+    assert done["status"] == "complete", done["reason"]
     s = _state(client)
     assert s["plan"]["status"] == "complete" and s["plan"]["progress"] == 1.0
     assert np.allclose(s["robot"]["q_rad"], plan["q_goal_rad"], atol=3e-3)
@@ -87,6 +89,17 @@ def test_a_plan_made_against_an_older_map_is_refused(client: TestClient) -> None
     r = client.post(f"/api/plans/{plan['id']}/execute", headers=OP)
     assert r.status_code == 409 and r.json()["error"] == "stale_map"
     assert "map version" in r.json()["detail"]
+
+
+def test_a_replan_to_the_same_goal_after_a_map_change_follows_the_previous_path(
+    client: TestClient,
+) -> None:
+    first = _plan(client, {"pose": "home"})
+    _load_map(client)  # the operator page re-plans after a map change
+    again = _plan(client, {"pose": "home"})
+    assert again["tried"][0].get("reused") is True and again["tried"][0]["planner"] == "compiled"
+    assert again["q_goal_rad"] == first["q_goal_rad"] and again["map_id"] == MAP_ID
+    assert again["min_clearance_m"] is None or again["min_clearance_m"] >= again["margin_m"]
 
 
 def test_a_plan_from_a_configuration_the_arm_has_left_is_refused(client: TestClient) -> None:
