@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from rigconsole.er4u_config import ArmDeviceConfig
 from rigconsole.limits_config import LimitsConfig
 from rigconsole.operator_config import GamepadConfig, SessionConfig, TeleopConfig
 from rigconsole.scan_params import ScanConfig
@@ -155,11 +156,6 @@ class DeviceConfig(_Frozen):
         if self.driver == "serial" and not self.serial.port:
             raise ValueError("driver 'serial' needs serial.port")
         return self
-
-
-class ArmDeviceConfig(_Frozen):
-    # the vendor USB controller is reached through its DLL on Windows only; 'sim' elsewhere
-    driver: Literal["sim"] = "sim"
 
 
 class RangeSensorConfig(_Frozen):
@@ -434,8 +430,21 @@ class ConsoleConfig(_Frozen):
     @model_validator(mode="after")
     def _guard_off_only_in_simulation(self) -> ConsoleConfig:
         real = self.rig.ptu.driver != "sim" or self.rig.range.driver != "sim"
+        real = real or not self.rig.arm.simulated
         if real and not self.guard.enabled:
             raise ValueError("guard.enabled = false is allowed only on the simulated rig")
+        return self
+
+    @model_validator(mode="after")
+    def _servo_at_the_controllers_period(self) -> ConsoleConfig:
+        # the Controller-USB plays one setpoint per PCPeriod: the loop must send at that rate
+        if self.rig.arm.driver == "er4u_usb":
+            want_hz = 1000.0 / self.rig.arm.er4u.pc_period_ms
+            if abs(self.servo.rate_hz - want_hz) > 0.01 * want_hz:
+                raise ValueError(
+                    "rig.arm.driver 'er4u_usb' streams one setpoint per er4u.pc_period_ms: "
+                    f"servo.rate_hz must be {want_hz:g}"
+                )
         return self
 
 

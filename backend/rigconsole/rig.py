@@ -91,8 +91,8 @@ class RigService:
 
     @property
     def simulated(self) -> bool:
-        rig = self.cfg.rig
-        return "sim" in (rig.arm.driver, rig.ptu.driver, rig.range.driver)
+        rig = self.cfg.rig  # an emulated arm controller is simulated; a real one is not
+        return rig.arm.simulated or "sim" in (rig.ptu.driver, rig.range.driver)
 
     # ---- state ---------------------------------------------------------------------------
     def state(self) -> CoreState:

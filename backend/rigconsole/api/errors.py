@@ -125,7 +125,9 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(DeviceError)
     async def _device(_: Request, exc: DeviceError) -> JSONResponse:
-        return error_response(503, "device_fault", str(exc), device=exc.device)
+        fault = getattr(exc, "fault", None)  # ArmFault: emergency, impact, position_error, ...
+        extra = {"fault": fault} if fault else {}
+        return error_response(503, "device_fault", str(exc), device=exc.device, **extra)
 
     @app.exception_handler(Exception)
     async def _bug(request: Request, exc: Exception) -> JSONResponse:

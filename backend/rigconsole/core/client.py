@@ -24,7 +24,7 @@ from rigconsole.config import ConsoleConfig
 from rigconsole.core.seqlock import SeqlockReader
 from rigconsole.core.state import CoreState
 from rigconsole.errors import BadRequest, Conflict, CoreUnavailable, Refused
-from rigconsole.hardware.errors import DeviceError
+from rigconsole.hardware.errors import ArmFault, DeviceError
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +40,8 @@ def rebuild_error(payload: tuple[Any, ...]) -> Exception:
     if kind == "bad_request":
         return BadRequest(payload[1], field=payload[2])
     if kind == "device":
+        if len(payload) > 3 and payload[3]:  # a latched arm fault keeps its type
+            return ArmFault(payload[3], payload[2].removeprefix(f"{payload[3]}: "))
         return DeviceError(payload[1], payload[2])
     if kind == "conflict":
         return Conflict(payload[1])

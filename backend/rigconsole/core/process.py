@@ -51,7 +51,8 @@ def error_payload(exc: BaseException) -> tuple[Any, ...]:
     if isinstance(exc, BadRequest):
         return ("bad_request", str(exc), exc.field)
     if isinstance(exc, DeviceError):
-        return ("device", exc.device, str(exc).removeprefix(f"{exc.device}: "))
+        fault = getattr(exc, "fault", None)  # hardware.errors.ArmFault
+        return ("device", exc.device, str(exc).removeprefix(f"{exc.device}: "), fault)
     if isinstance(exc, Conflict):
         return ("conflict", str(exc))
     return ("error", f"{type(exc).__name__}: {exc}")

@@ -275,9 +275,18 @@ class CoreService:
         self._last_heartbeat_s = time.monotonic()
 
     def _check(self, action: Action, source: str) -> None:
+        self._refuse_on_arm_fault(action)
         self.arbiter.check(action, source, self.flags())
 
+    def _refuse_on_arm_fault(self, action: Action) -> None:
+        """A latched controller fault (hardware/er4u_usb.py) answers every arm command but stop
+        and initialize with itself: a typed 503 until a new initialize clears it."""
+        fault: DeviceError | None = getattr(self.devices.arm, "fault", None)
+        if fault is not None and action not in (Action.STOP, Action.INITIALIZE, Action.PTU):
+            raise fault
+
     def _run_operation(self, action: Action, role: str, fn: Callable[[], None]) -> None:
+        self._refuse_on_arm_fault(action)
         self.arbiter.begin_operation(action, role, self.flags())
         self.loop.command_stop(action.value)  # granted: nothing else drives the arm now
         self._operation_error = None
@@ -316,6 +325,11 @@ class CoreService:
         return cmd.expires_at_s
 
     def stop(self, source: str) -> None:
+        if self.devices.arm_streams:
+            # a controller with a setpoint queue: clear it and hold where the arm is now; the
+            # servo then starts again from the measured pose
+            self.devices.arm.stop()
+            self.loop.request_resync()
         self.loop.command_stop(source)
 
     def set_mode(self, mode: str) -> None:

@@ -21,3 +21,14 @@ class DeviceRefused(DeviceError):
 
 class NotReady(DeviceError):
     """The device is not initialized or not homed for this command."""
+
+
+class ArmFault(DeviceError):
+    """A latched arm controller fault: ``fault`` is one of ``emergency``, ``impact``,
+    ``position_error``, ``usb_timeout``, ``usb_disconnected``, ``protocol``, ``homing_timeout``,
+    ``homing_stopped``.
+    The arm is stopped; only a new initialize clears it."""
+
+    def __init__(self, fault: str, message: str) -> None:
+        super().__init__("arm", f"{fault}: {message}")
+        self.fault = fault

@@ -16,6 +16,7 @@ from rigconsole.hardware.protocols import F64
 from rigconsole.kinematics.arm import ArmKinematics
 from rigconsole.kinematics.head import pose_base_head
 from rigconsole.sim.arm import SimArm
+from rigconsole.sim.er4u_twin import EmulatedEr4u
 from rigconsole.sim.ptu_emulator import PtuD46Emulator
 from rigconsole.sim.pty_bridge import PtyBridge
 from rigconsole.sim.range_emulator import Bv4221Emulator
@@ -30,7 +31,9 @@ class SimRig:
         self.kin = ArmKinematics(cfg.arm)
         self.capsules = CapsuleModel(cfg.arm, self.kin)
         self.world = SimWorld(cfg.sim.world)
-        self.arm = SimArm(cfg.arm, clock)
+        self.arm: SimArm | EmulatedEr4u = SimArm(cfg.arm, clock)
+        if cfg.rig.arm.driver == "er4u_usb" and cfg.rig.arm.emulate:
+            self.arm = EmulatedEr4u(cfg, clock)  # the real driver runs against it
         self.ptu_emulator = PtuD46Emulator(clock)
         self.ptu_bridge = PtyBridge(self.ptu_emulator, name="ptu")
         rng = np.random.default_rng(cfg.sim.seed)

@@ -1,0 +1,35 @@
+"""The simulated rig's view of an emulated Controller-USB: the arm's true joints (for the
+world's ground truth, the simulated cameras and the IR sensors) and ``place`` (tests push the
+arm somewhere). The console drives the emulator only through the real driver."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rigconsole.clock import Clock
+from rigconsole.config import ConsoleConfig
+from rigconsole.hardware.er4u_units import Er4uScaling
+from rigconsole.hardware.protocols import F64
+from rigconsole.sim.er4u_emulator import ControllerUsbEmulator, EmulatorLink
+
+
+class EmulatedEr4u:
+    def __init__(self, cfg: ConsoleConfig, clock: Clock) -> None:
+        er4u = cfg.rig.arm.er4u
+        self.scaling = Er4uScaling(cfg.arm, er4u)
+        self.emulator = ControllerUsbEmulator.from_config(cfg.arm, er4u, clock, seed=cfg.sim.seed)
+        self.links: list[EmulatorLink] = []
+
+    def open_link(self) -> EmulatorLink:
+        """What the driver opens instead of the USB device."""
+        link = EmulatorLink(self.emulator)
+        self.links.append(link)
+        return link
+
+    def read_joints(self) -> F64:
+        """The true joint angles (what a correctly homed controller would count)."""
+        return self.scaling.q_from_counts(np.array(self.emulator.true_counts()[:5]))
+
+    def place(self, q_rad: F64) -> None:
+        true = list(self.scaling.counts_exact(np.asarray(q_rad, dtype=np.float64)))
+        self.emulator.place_true(true + self.emulator.true_counts()[5:])
