@@ -61,6 +61,9 @@ class Er4uUsbArm:
         self._busy: str | None = None
         self._stop_requested = threading.Event()
         self.version: int | None = None
+        self._gripper_target: int | None = None
+        speed_counts_s = arm.gripper.speed_m_s * 1000.0 * er4u.gripper.counts_per_mm
+        self._gripper_step_counts = speed_counts_s * er4u.pc_period_s
         self.skipped_setpoints = 0  # ticks whose setpoint waited: the controller's queue was full
 
     # ---- status --------------------------------------------------------------------------
@@ -200,9 +203,12 @@ class Er4uUsbArm:
                              self.scaling.enc_max)  # fmt: skip
             last = self._last
             if last is not None and self._queue_full(last):
+                last = self._command(w.GET_DIGITAL)  # a fresh echo, queueing nothing
+            if last is not None and self._queue_full(last):
                 self.skipped_setpoints += 1  # the controller still has enough queued
             else:
                 self._setpoints[:5] = [int(c) for c in counts]
+                self._setpoints[_GRIPPER] = self._gripper_step()
                 self._command(w.NOOP)
             return self.scaling.q_from_counts(counts)
 
@@ -229,8 +235,17 @@ class Er4uUsbArm:
         with self._lock:
             if self._fault is not None:
                 raise self._fault
-            self._setpoints[_GRIPPER] = counts  # carried by the next setpoint message
+            self._gripper_target = counts  # reached at the gripper's speed by the stream
         return self.scaling.gripper_m_from_counts(counts)
+
+    def _gripper_step(self) -> int:
+        """The gripper's setpoint ramps at its configured speed (a step would trip the
+        position-error limit)."""
+        now = self._setpoints[_GRIPPER]
+        if self._gripper_target is None:
+            return now
+        step = max(1, int(self._gripper_step_counts))
+        return now + max(-step, min(step, self._gripper_target - now))
 
     def read_gripper(self) -> float:
         last = self._last
@@ -271,6 +286,7 @@ class Er4uUsbArm:
             self._command(w.GET_DIGITAL)  # a query: it never enters the setpoint queue
         assert self._last is not None
         self._setpoints[: w.GRIPPER_AXIS + 1] = self._last.counts[: w.GRIPPER_AXIS + 1]
+        self._gripper_target = None
         return self._command(w.NOOP)
 
     def _drain(self) -> None:
@@ -330,6 +346,8 @@ class Er4uUsbArm:
             self._homed = False  # the controller may have reset: its counts are not trusted
             self._link = None
             if link is not None:
+                if fault.fault == "usb_timeout":  # a lost reply need not be a lost command
+                    self._sequence_off(link, blind=True)
                 link.close()
         elif link is not None:
             try:
@@ -338,14 +356,16 @@ class Er4uUsbArm:
                 log.warning("control off after a fault failed: %s", exc)
         return self._fault
 
-    def _sequence_off(self, link: UsbLink) -> None:
-        """``G``, ``s 3F``, ``B 3F 0``: clear the queue, control off, motors off (no checks)."""
-        for command, mask in (
-            (w.CLEAR, 0),
-            (w.CONTROL_OFF, w.MASK_ROBOT),
-            (w.MOTORS, w.MASK_ROBOT),
-        ):
+    def _sequence_off(self, link: UsbLink, *, blind: bool = False) -> None:
+        """``G``, ``s 3F``, ``B 3F 0``: clear the queue, control off, motors off (no checks).
+        ``blind``: every message is sent even if its reply never comes."""
+        off = ((w.CLEAR, 0), (w.CONTROL_OFF, w.MASK_ROBOT), (w.MOTORS, w.MASK_ROBOT))
+        for command, mask in off:
             self._sent_id = w.next_id(self._sent_id)
             msg = w.OutMessage(self._sent_id, command, mask, 0, 0, tuple(self._setpoints))
-            link.write(msg.encode(), self.cfg.usb_timeout_ms)
-            self._last = w.InMessage.decode(link.read(w.MSG_LEN, self.cfg.usb_timeout_ms))
+            try:
+                link.write(msg.encode(), self.cfg.usb_timeout_ms)
+                self._last = w.InMessage.decode(link.read(w.MSG_LEN, self.cfg.usb_timeout_ms))
+            except (OSError, w.ProtocolError):
+                if not blind:
+                    raise

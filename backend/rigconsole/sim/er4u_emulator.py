@@ -137,6 +137,7 @@ class ControllerUsbEmulator:
             self.control_mask = 0
         elif cmd == w.CONTROL_OFF or (cmd == w.MOTORS and msg.arg16 == 0):
             self.control_mask &= ~mask
+            self.impact = 0  # reported until the host takes control off (an assumption)
         elif cmd == w.MOTORS:
             self._control_on(mask)
         elif cmd == w.SET_PARAM and msg.arg16 == w.PARAM_PC_PERIOD and msg.arg32 > 0:
