@@ -9,12 +9,15 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from support.app import OP, SUP, console, home, wait_for
+from support.app import ARM_DRIVERS, OP, SUP, arm_driver_config, console, home, wait_for
 
 
-@pytest.fixture(scope="module")
-def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
-    with console(tmp_path_factory.mktemp("api")) as c:
+@pytest.fixture(scope="module", params=ARM_DRIVERS)
+def client(
+    tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureRequest
+) -> Iterator[TestClient]:
+    tmp = tmp_path_factory.mktemp("api")
+    with console(tmp, config_file=arm_driver_config(tmp, request.param)) as c:
         yield c
 
 
@@ -178,7 +181,8 @@ def test_goto_named_pose_reaches_it(homed: TestClient) -> None:
 
 def test_gripper_opens_and_refuses_nonsense(homed: TestClient) -> None:
     assert homed.post("/api/robot/gripper", headers=OP, json={"opening_m": 0.03}).status_code == 200
-    wait_for(lambda: abs(state(homed)["robot"]["gripper_m"] - 0.03) < 1e-6)
+    # within one encoder count of the real gripper (5000 counts for 70 mm: 14 um)
+    wait_for(lambda: abs(state(homed)["robot"]["gripper_m"] - 0.03) < 1.5e-5)
     assert homed.post("/api/robot/gripper", headers=OP, json={"opening_m": 0.09}).status_code == 422
     assert homed.post("/api/robot/gripper", headers=OP, json={}).status_code == 422
 

@@ -10,12 +10,27 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from support.app import OP, OPERATOR, SUP, SUPERVISOR, acknowledge_unmapped, console, home, wait_for
+from support.app import (
+    ARM_DRIVERS,
+    OP,
+    OPERATOR,
+    SUP,
+    SUPERVISOR,
+    acknowledge_unmapped,
+    arm_driver_config,
+    console,
+    home,
+    wait_for,
+)
 
 
-@pytest.fixture(scope="module")
-def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
-    with console(tmp_path_factory.mktemp("teleop"), time_scale=10.0) as c:
+@pytest.fixture(scope="module", params=ARM_DRIVERS)
+def client(
+    tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureRequest
+) -> Iterator[TestClient]:
+    tmp = tmp_path_factory.mktemp("teleop")
+    config = arm_driver_config(tmp, request.param)
+    with console(tmp, time_scale=10.0, config_file=config) as c:
         home(c)
         yield c
 

@@ -30,6 +30,27 @@ def settings(tmp: Path, *, time_scale: float = 50.0, config_file: Path | None = 
     )
 
 
+# the arm's drivers the REST and WS suites run over: SimArm, and the native Controller-USB
+# driver against its byte-level emulator (the servo loop at the controller's 16 ms period)
+ARM_DRIVERS = ("sim", "er4u_usb")
+ER4U_EMULATED = """
+[rig.arm]
+driver = "er4u_usb"
+emulate = true
+[servo]
+rate_hz = 62.5
+"""
+
+
+def arm_driver_config(tmp: Path, driver: str) -> Path | None:
+    """A config file putting the arm on ``driver`` (None: the defaults, SimArm)."""
+    if driver == "sim":
+        return None
+    path = tmp / f"arm-{driver}.toml"
+    path.write_text(ER4U_EMULATED)
+    return path
+
+
 @contextmanager
 def console(tmp: Path, **kw: object) -> Iterator[TestClient]:
     app = create_app(settings(tmp, **kw))  # type: ignore[arg-type]

@@ -411,6 +411,20 @@ class CoreService:
             sim.arm.place(np.asarray(kw["q_rad"], dtype=np.float64))
             self.loop.request_resync()
             return None
+        if action == "arm_controller":  # the emulated Controller-USB's counters
+            stats = getattr(sim.arm, "stats", None)
+            if stats is None:
+                raise Refused("not_emulated", "the arm is not on the emulated Controller-USB")
+            return stats()
+        if action == "arm_fault":  # the emulated Controller-USB (sim/er4u_twin.py)
+            inject = getattr(sim.arm, "inject", None)
+            if inject is None:
+                raise Refused("not_emulated", "the arm is not on the emulated Controller-USB")
+            try:
+                inject(str(kw["kind"]), bool(kw.get("on", True)))
+            except ValueError as exc:
+                raise BadRequest(str(exc)) from exc
+            return None
         raise BadRequest(f"unknown simulation request {action!r}")
 
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from rigconsole.clock import Clock
 from rigconsole.config import ConsoleConfig
+from rigconsole.hardware import er4u_wire as w
 from rigconsole.hardware.er4u_units import Er4uScaling
 from rigconsole.hardware.protocols import F64
 from rigconsole.sim.er4u_emulator import ControllerUsbEmulator, EmulatorLink
@@ -33,3 +34,33 @@ class EmulatedEr4u:
     def place(self, q_rad: F64) -> None:
         true = list(self.scaling.counts_exact(np.asarray(q_rad, dtype=np.float64)))
         self.emulator.place_true(true + self.emulator.true_counts()[5:])
+
+    def inject(self, kind: str, on: bool = True) -> None:
+        """Simulation only: a controller fault on demand (emergency, impact, jam, unplug,
+        silent); ``on=False`` clears it (replug for unplug)."""
+        emu = self.emulator
+        if kind == "emergency":
+            emu.set_emergency(on)
+        elif kind == "impact" and on:
+            emu.inject_impact(1)
+        elif kind == "jam":
+            emu.jam(0, on)
+        elif kind == "unplug":
+            emu.unplug() if on else emu.replug()
+        elif kind == "silent":
+            emu.silent = on
+        elif kind != "impact":
+            raise ValueError(f"unknown controller fault {kind!r}")
+
+    def stats(self) -> dict[str, int]:
+        """Simulation only: what the emulated controller has seen (tests, benches)."""
+        emu = self.emulator
+        with emu._lock:
+            clears = sum(1 for m in emu.messages if m.command == w.CLEAR)
+            del emu.messages[:-1000]  # keep the record bounded on a long run
+            return {
+                "queued": len(emu.queue),
+                "clears": clears,
+                "protocol_errors": emu.protocol_errors,
+                "control_mask": emu.control_mask,
+            }
