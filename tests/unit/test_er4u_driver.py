@@ -23,7 +23,12 @@ def test_connect_does_not_energise_and_reads_power_up_counts() -> None:
     assert rig.emu.control_mask == 0
     motor_cmds = rig.commands(w.MOTORS)
     assert motor_cmds and all(m.arg16 == 0 for m in motor_cmds)  # motors off, never on
-    assert [m.command for m in rig.emu.messages[:4]] == [w.RESET, w.MODE, w.CONTROL_OFF, w.MOTORS]
+    assert [m.command for m in list(rig.emu.messages)[:4]] == [
+        w.RESET,
+        w.MODE,
+        w.CONTROL_OFF,
+        w.MOTORS,
+    ]
     pc = rig.commands(w.SET_PARAM)
     assert [(m.arg16, m.arg32) for m in pc] == [(w.PARAM_PC_PERIOD, 16)]
     assert rig.arm.raw_counts()[:6] == [0] * 6  # relative encoders: 0 at power-up
@@ -232,5 +237,5 @@ def test_homing_search_time_is_paced_by_the_controllers_period() -> None:
     n_before = len(rig.emu.messages)
     t0 = rig.clock.now()
     rig.arm.home()
-    noops = sum(1 for m in rig.emu.messages[n_before:] if m.command == w.NOOP)
+    noops = sum(1 for m in list(rig.emu.messages)[n_before:] if m.command == w.NOOP)
     assert noops * PERIOD_S == pytest.approx(rig.clock.now() - t0, rel=0.2)

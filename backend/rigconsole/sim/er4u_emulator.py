@@ -62,7 +62,8 @@ class ControllerUsbEmulator:
         self.emergency = False
         self.impact = 0
         self.protocol_errors = 0
-        self.messages: list[w.OutMessage] = []  # every parsed OUT, for tests and check-arm
+        # the newest parsed OUT messages, for tests and check-arm (bounded for a long run)
+        self.messages: deque[w.OutMessage] = deque(maxlen=20000)
         self.unplugged = False
         self.silent = False
         self._reply: bytes | None = None

@@ -57,7 +57,6 @@ class EmulatedEr4u:
         emu = self.emulator
         with emu._lock:
             clears = sum(1 for m in emu.messages if m.command == w.CLEAR)
-            del emu.messages[:-1000]  # keep the record bounded on a long run
             return {
                 "queued": len(emu.queue),
                 "clears": clears,
