@@ -1,4 +1,4 @@
-"""``rigconsole serve`` and ``rigconsole bench NAME``."""
+"""``rigconsole serve``, ``rigconsole bench NAME`` and ``rigconsole hw check-arm``."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import argparse
 import json
 import logging
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -71,6 +72,28 @@ def _bench(args: argparse.Namespace, extra: Sequence[str]) -> int:
     return 0
 
 
+def _hw(args: argparse.Namespace) -> int:
+    from rigconsole.config import load_config
+    from rigconsole.hw_check import run_check_arm
+
+    if args.yes and not args.emulate:
+        print("--yes is for --emulate only: on the arm every step is confirmed by a person",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    cfg = load_config(Path(args.config) if args.config else None)
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    report = Path(args.report or f"check-arm-{stamp}.json")
+
+    def yes(prompt: str) -> str:  # confirm every step; accept each default value
+        answer = "y" if prompt.endswith("[y/N] ") else ""
+        print(prompt + answer)
+        return answer
+
+    ask = yes if args.yes else input
+    outcome = run_check_arm(cfg, report, emulate=args.emulate, ask=ask, say=print)
+    return 0 if outcome == "passed" else 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -84,8 +107,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench = sub.add_parser("bench", help="run a benchmark; prints JSON lines")
     bench.add_argument("name")
     bench.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
+    hw = sub.add_parser("hw", help="hardware procedures")
+    hw_sub = hw.add_subparsers(dest="hw_command", required=True)
+    check = hw_sub.add_parser("check-arm", help="the supervised first run of the ER-4u driver")
+    check.add_argument("--config", help="a TOML file layered over config/ defaults")
+    check.add_argument("--report", help="where the JSON report goes")
+    check.add_argument("--emulate", action="store_true", help="rehearse on the emulator")
+    check.add_argument("--yes", action="store_true", help="answer yes (with --emulate only)")
     # a bench's own options (``bench load --seconds 10``) pass through to it
     args, extra = parser.parse_known_args(argv)
+    if args.command == "hw":
+        if extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        return _hw(args)
     if args.command == "serve":
         if extra:
             parser.error(f"unrecognized arguments: {' '.join(extra)}")

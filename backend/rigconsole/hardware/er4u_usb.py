@@ -149,6 +149,17 @@ class Er4uUsbArm:
         finally:
             self._busy = None
 
+    def home_axis(self, motor: int) -> None:
+        """Home one motor (1-based as ``homing_order``; check-arm's first homing)."""
+        if not self.initialized:
+            raise NotReady("arm", "initialize the arm before homing")
+        self._busy = "homing"
+        try:
+            with self._lock:
+                self._home_axis(motor - 1)
+        finally:
+            self._busy = None
+
     def _home_axis(self, axis: int) -> None:
         if axis == _GRIPPER:
             g = self.cfg.gripper
