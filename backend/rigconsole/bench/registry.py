@@ -65,6 +65,15 @@ def _teleop(*, quick: bool = False) -> Iterator[dict[str, Any]]:
 BENCHES["teleop"] = _teleop
 
 
+def _er4u(*, quick: bool = False) -> Iterator[dict[str, Any]]:
+    from rigconsole.bench.er4u import run
+
+    return run(quick=quick)
+
+
+BENCHES["er4u"] = _er4u
+
+
 def _load(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str, Any]]:
     from rigconsole.bench.load import run
 
