@@ -28,6 +28,7 @@ from rigconsole.api.openapi import document_errors
 from rigconsole.api.routes import events as events_routes
 from rigconsole.api.routes import guard, ptu, robot, state
 from rigconsole.api.routes import plans as plans_routes
+from rigconsole.api.routes import recordings as recordings_routes
 from rigconsole.api.routes import scans as scans_routes
 from rigconsole.api.routes import session as session_routes
 from rigconsole.api.routes import video as video_routes
@@ -38,6 +39,7 @@ from rigconsole.api.strict_routes import strict_request
 from rigconsole.clock import MonotonicClock
 from rigconsole.config import ConsoleConfig, load_config
 from rigconsole.rig import RigService
+from rigconsole.services.recorder import Recorder, recordings_dir
 from rigconsole.settings import Settings
 from rigconsole.storage.db import Database, EventLog
 from rigconsole.storage.retention import EventRetention
@@ -94,10 +96,18 @@ def create_app(
         # stereo video over WebRTC (video/service.py); RIGCONSOLE_VIDEO=0 turns it off
         video = await start_video(cfg, rig.sim_scene()) if settings.video else None
         app.state.video = rig.video = video
+        # the flight recorder (services/recorder.py): MCAP files in the data directory
+        recorder = app.state.recorder = Recorder(
+            rig, cfg.recorder, recordings_dir(cfg.recorder, cfg.storage.db_path)
+        )
+        await asyncio.to_thread(recorder.start)
+        if video is not None:
+            recorder.attach_video(video.pipeline)
         try:
             yield
         finally:
             await app.state.hub.close()
+            await asyncio.to_thread(recorder.close)
             if video is not None:
                 await video.close()
             if viz is not None:
@@ -154,6 +164,7 @@ def create_app(
     plans_routes.install_plan_errors(app)  # planning refusals: reason code + details
     app.include_router(plans_routes.router, prefix="/api")
     app.include_router(session_routes.router, prefix="/api")  # login, logout, tickets
+    app.include_router(recordings_routes.router, prefix="/api")  # URDF, the flight recorder
     for module in (state, robot, ptu, guard, events_routes, scans_routes, video_routes):
         app.include_router(module.router, prefix="/api")
     app.state.viz = None

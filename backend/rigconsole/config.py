@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from rigconsole.limits_config import LimitsConfig
 from rigconsole.operator_config import GamepadConfig, SessionConfig, TeleopConfig
+from rigconsole.recorder_config import RecorderConfig
 from rigconsole.scan_params import ScanConfig
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
@@ -32,6 +33,7 @@ DEFAULT_FILES = (
     "scan.toml",
     "sessions.toml",
     "limits.toml",
+    "recorder.toml",
 )
 
 Vec3 = tuple[float, float, float]
@@ -430,6 +432,7 @@ class ConsoleConfig(_Frozen):
     gamepad: GamepadConfig  # config/gamepad.toml
     sessions: SessionConfig = SessionConfig()  # config/sessions.toml
     limits: LimitsConfig = LimitsConfig()  # config/limits.toml
+    recorder: RecorderConfig = RecorderConfig()  # config/recorder.toml
 
     @model_validator(mode="after")
     def _guard_off_only_in_simulation(self) -> ConsoleConfig:

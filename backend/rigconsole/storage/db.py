@@ -6,13 +6,17 @@ Every event has wall time, kind, the role that caused it (or "system"), a messag
 from __future__ import annotations
 
 import json
+import logging
 import queue
 import sqlite3
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+log = logging.getLogger(__name__)
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS events (
@@ -75,16 +79,28 @@ class EventLog:
             maxsize=10_000
         )
         self.dropped = 0  # events lost because the queue was full (never expected)
+        # called with (t_unix_s, kind, role, message, data) for every event, on the caller's
+        # thread: a listener must only hand it on (the flight recorder queues it)
+        self.listeners: list[Callable[[float, str, str, str, dict[str, Any]], None]] = []
         self._writer = threading.Thread(target=self._write_loop, name="event-writer", daemon=True)
         self._writer.start()
 
     def post(
         self, kind: str, message: str, *, role: str = "system", data: dict[str, Any] | None = None
     ) -> None:
+        t = time.time()
+        self._tell(t, kind, role, message, data or {})
         try:
-            self._queue.put_nowait((time.time(), kind, role, message, data or {}))
+            self._queue.put_nowait((t, kind, role, message, data or {}))
         except queue.Full:  # never block the caller
             self.dropped += 1
+
+    def _tell(self, t: float, kind: str, role: str, message: str, data: dict[str, Any]) -> None:
+        for listener in self.listeners:
+            try:
+                listener(t, kind, role, message, data)
+            except Exception:  # a listener must never fail the event
+                log.exception("event listener failed")
 
     def _write_loop(self) -> None:
         while True:
@@ -116,7 +132,9 @@ class EventLog:
         self, kind: str, message: str, *, role: str = "system", data: dict[str, Any] | None = None
     ) -> int:
         self.flush()
-        return self._insert(time.time(), kind, role, message, data or {})
+        t = time.time()
+        self._tell(t, kind, role, message, data or {})
+        return self._insert(t, kind, role, message, data or {})
 
     def page(self, *, after_id: int = 0, limit: int = 100, kind: str | None = None) -> list[Event]:
         self.flush()

@@ -57,6 +57,9 @@ class StereoPipeline:
             for _ in (0, 1)
         ]
         self._subscribers: list[Subscriber] = []
+        # taps (the flight recorder) get what viewers get while someone watches, but do not
+        # keep the pipeline running by themselves
+        self.taps: list[Subscriber] = []
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -133,7 +136,7 @@ class StereoPipeline:
             items = [[to_video_frame(img, pts)] for img in (frame.left, frame.right)]
             sizes, keys = [0, 0], [False, False]
         encode_s = time.perf_counter() - t_enc
-        for sub in subs:
+        for sub in [*subs, *self.taps]:
             for eye in (0, 1):
                 for item in items[eye]:
                     sub.deliver(eye, item, keys[eye])

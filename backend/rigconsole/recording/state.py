@@ -1,0 +1,152 @@
+"""One core state (core/state.py ``CoreState``, as the web process reads it each tick) into the
+recording's messages: ``/rig/servo`` and ``/joint_states`` every tick, ``/tcp``, ``/guard``
+every tick, ``/commands`` when a new command arrives, ``/ptu`` and ``/ranges`` when the device
+has a new reading, ``/tf`` at ``tf_rate_hz``. Pure: it keeps only what it needs to tell "new"
+from "same as before"."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rigconsole.kinematics.arm import ArmKinematics
+from rigconsole.recording import channels as ch
+from rigconsole.recording.urdf import RobotTree
+
+if TYPE_CHECKING:
+    from rigconsole.core.state import CoreState
+
+Message = tuple[str, int, bytes]  # topic, log time (Unix ns), payload
+Distances = Callable[[tuple[float, ...]], list[float]]
+
+
+class StateEncoder:
+    def __init__(
+        self,
+        kin: ArmKinematics,
+        tree: RobotTree,
+        joint_names: list[str],
+        *,
+        tf_period_s: float,
+        distances_m: Distances,
+        mono_to_unix_s: float,
+    ) -> None:
+        """``mono_to_unix_s``: add to a monotonic time to get Unix time (log times)."""
+        self.kin = kin
+        self.tree = tree
+        self.joint_names = joint_names
+        self.tf_period_s = tf_period_s
+        self.distances_m = distances_m
+        self.offset_s = mono_to_unix_s
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget what was sent (a new file starts with everything)."""
+        self._last_tick = -1
+        self._last_tf_s = -1e18
+        self._last_command: tuple[Any, ...] | None = None
+        self._last_ptu_t = -1.0
+        self._last_range_t = -1.0
+
+    def t_ns(self, mono_s: float) -> int:
+        return round((mono_s + self.offset_s) * 1e9)
+
+    def encode(self, state: CoreState) -> list[Message]:
+        loop = state.loop
+        if loop.tick == self._last_tick:
+            return []
+        self._last_tick = loop.tick
+        t_ns = self.t_ns(loop.t_s)
+        q = np.asarray(loop.measured_q_rad, dtype=np.float64)
+        frames = self.kin.frames(q)
+        out: list[Message] = [
+            (ch.SERVO.topic, t_ns, ch.encode_json(self._servo(state, frames[-1][:3, 3]))),
+            (ch.JOINT_STATES.topic, t_ns,
+             ch.joint_states(t_ns, self.joint_names, q, loop.setpoint_qd_rad_s)),
+            (ch.TCP.topic, t_ns, ch.pose_in_frame(t_ns, frames[-1])),
+        ]  # fmt: skip
+        command = (loop.command_source, loop.command_seq, state.command_id)
+        if command != self._last_command:
+            self._last_command = command
+            rec = {"t_s": loop.t_s, "tick": loop.tick, "source": loop.command_source,
+                   "seq": loop.command_seq, "command_id": state.command_id,
+                   "mode": loop.mode.value}  # fmt: skip
+            out.append((ch.COMMANDS.topic, t_ns, ch.encode_json(rec)))
+        if state.guard is not None:
+            out.append((ch.GUARD.topic, t_ns, ch.encode_json(self._guard(state))))
+        out.extend(self._devices(state, t_ns))
+        if loop.t_s - self._last_tf_s >= self.tf_period_s:
+            self._last_tf_s = loop.t_s
+            out.append((ch.TF.topic, t_ns, ch.frame_transforms(t_ns, self._tf(state, q))))
+        return out
+
+    def _servo(self, state: CoreState, tcp_m: Any) -> dict[str, Any]:
+        loop = state.loop
+        return {
+            "t_s": loop.t_s,
+            "tick": loop.tick,
+            "setpoint_q_rad": loop.setpoint_q_rad,
+            "setpoint_qd_rad_s": loop.setpoint_qd_rad_s,
+            "measured_q_rad": loop.measured_q_rad,
+            "tcp_m": tcp_m,
+            "status": loop.status.value,
+            "mode": loop.mode.value,
+            "speed_level": loop.speed_level,
+            "speed_fraction": loop.speed_fraction,
+            "command_source": loop.command_source,
+            "command_seq": loop.command_seq,
+            "command_id": state.command_id,
+            "phase": state.phase,
+            "gripper_m": state.gripper_m,
+            "homed": state.homed,
+        }
+
+    @staticmethod
+    def _guard(state: CoreState) -> dict[str, Any]:
+        g = state.guard
+        assert g is not None
+        return {
+            "t_s": state.loop.t_s,
+            "tick": state.loop.tick,
+            "status": g.status.value,
+            "clearance_m": ch.finite_or_none(g.clearance_m),
+            "margin_m": g.margin_m,
+            "required_m": g.required_m,
+            "closest_capsule": g.closest_capsule,
+            "closest_point_m": g.closest_point_m,
+            "obstacle": g.obstacle,
+            "other_capsule": g.other_capsule,
+            "uncertainty_m": g.uncertainty_m,
+            "override": g.override,
+            "no_map": g.no_map,
+            "unmapped": g.unmapped,
+            "speed_scale": g.speed_scale,
+            "reason": g.reason,
+            "stops": g.stops,
+            "map_id": g.map_id,
+            "map_points": g.map_points,
+        }
+
+    def _devices(self, state: CoreState, t_ns: int) -> list[Message]:
+        out: list[Message] = []
+        ptu, ranges = state.ptu, state.ranges
+        if ptu.t_s != self._last_ptu_t and ptu.t_s > 0:
+            self._last_ptu_t = ptu.t_s
+            rec: dict[str, Any] = {"t_s": ptu.t_s, "pan_rad": ptu.value[0],
+                                   "tilt_rad": ptu.value[1], "fault": ptu.fault}  # fmt: skip
+            out.append((ch.PTU.topic, t_ns, ch.encode_json(rec)))
+        if ranges.t_s != self._last_range_t and ranges.t_s > 0:
+            self._last_range_t = ranges.t_s
+            d = [ch.finite_or_none(v) for v in self.distances_m(tuple(ranges.value))]
+            rec = {"t_s": ranges.t_s, "voltages_v": list(ranges.value), "distances_m": d,
+                   "fault": ranges.fault}  # fmt: skip
+            out.append((ch.RANGES.topic, t_ns, ch.encode_json(rec)))
+        return out
+
+    def _tf(self, state: CoreState, q: Any) -> list[tuple[str, str, Any]]:
+        pan, tilt = state.ptu.value
+        values = dict(zip(self.joint_names, (float(v) for v in q), strict=True))
+        values.update(ptu_pan=float(pan), ptu_tilt=float(tilt))
+        return self.tree.transforms(values)
