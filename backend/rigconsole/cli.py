@@ -71,6 +71,21 @@ def _bench(args: argparse.Namespace, extra: Sequence[str]) -> int:
     return 0
 
 
+def _record(args: argparse.Namespace) -> int:
+    """``rigconsole record info FILE``: channels, message counts, duration (recording/)."""
+    from pathlib import Path
+
+    from rigconsole.recording.inspect import format_info, info
+
+    path = Path(args.file)
+    if not path.is_file():
+        print(f"no such file: {path}", file=sys.stderr)
+        return 2
+    got = info(path)
+    print(json.dumps(got) if args.json else format_info(got))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -84,8 +99,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench = sub.add_parser("bench", help="run a benchmark; prints JSON lines")
     bench.add_argument("name")
     bench.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
+    record = sub.add_parser("record", help="flight recordings (MCAP)")
+    record_sub = record.add_subparsers(dest="action", required=True)
+    record_info = record_sub.add_parser("info", help="channels, message counts and duration")
+    record_info.add_argument("file")
+    record_info.add_argument("--json", action="store_true", help="one JSON object")
     # a bench's own options (``bench load --seconds 10``) pass through to it
     args, extra = parser.parse_known_args(argv)
+    if args.command == "record":
+        if extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        return _record(args)
     if args.command == "serve":
         if extra:
             parser.error(f"unrecognized arguments: {' '.join(extra)}")

@@ -149,3 +149,18 @@ def info(path: Path) -> dict[str, Any]:
         if topic == "/markers":
             markers.append({"t_unix_ns": t, **json.loads(r.message.data)})
     return _info(path, False, total, start, end, list(counts.values()), markers)
+
+
+def format_info(got: dict[str, Any]) -> str:
+    """``rigconsole record info``'s text: one line per channel."""
+    state = "finished" if got["complete"] else "not finished (read up to its last chunk)"
+    lines = [
+        f"{got['file']}: {got['bytes']} bytes, {state}",
+        f"duration {got['duration_s']:.3f} s, {got['messages']} messages",
+        f"{'topic':<24} {'schema':<30} {'encoding':<9} messages",
+    ]
+    for c in got["channels"]:
+        lines.append(f"{c['topic']:<24} {c['schema']:<30} {c['encoding']:<9} {c['messages']}")
+    for m in got["markers"]:
+        lines.append(f"marker at {m['t_unix_ns'] / 1e9:.3f}: {m.get('label', '')}")
+    return "\n".join(lines)

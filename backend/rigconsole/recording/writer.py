@@ -68,7 +68,7 @@ class RotatingMcap:
         self.on_new_file = on_new_file
         self.path: Path | None = None
         self._writer: Writer | None = None
-        self._raw: io.FileIO | None = None
+        self._raw: io.BufferedWriter | None = None
         self._channels: dict[str, int] = {}
         self._opened_s = 0.0
         self._flushed_s = 0.0
@@ -85,10 +85,9 @@ class RotatingMcap:
         while path.exists():
             self._serial += 1
             path = self.directory / f"rec-{stamp}-{self._serial:03d}{SUFFIX}"
-        self._raw = io.FileIO(path, "wb")  # unbuffered: a flush reaches the OS at once
-        writer = Writer(
-            self._raw, chunk_size=self.cfg.chunk_bytes, compression=CompressionType.ZSTD
-        )
+        # buffered; Writer.flush() (every flush_interval_s) writes the chunk and the buffer out
+        raw = self._raw = open(path, "wb")  # noqa: SIM115 (closed in close())
+        writer = Writer(raw, chunk_size=self.cfg.chunk_bytes, compression=CompressionType.ZSTD)
         writer.start(profile="", library=LIBRARY)
         self._writer, self.path, self._channels = writer, path, {}
         self._opened_s = self._flushed_s = self.clock()
