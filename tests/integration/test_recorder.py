@@ -6,6 +6,7 @@ URDF, and both eyes' H.264 packets decoding with PyAV into the frames the consol
 
 from __future__ import annotations
 
+import itertools
 import json
 import time
 from pathlib import Path
@@ -68,8 +69,9 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         )
         for _ in range(20):
             s = client.get("/api/state", headers=OP).json()
+            robot = s["robot"]
             seen.append({"tick": s["loop"]["tick"], "t_s": s["loop"]["t_s"],
-                         "q_rad": s["robot"]["q_rad"], "setpoint": s["robot"]["setpoint_q_rad"]})  # fmt: skip
+                         "q_rad": robot["q_rad"], "setpoint": robot["setpoint_q_rad"]})  # fmt: skip
             time.sleep(0.05)
         # an operator page connects (it takes the control lease) and leaves (it is released)
         with client.websocket_connect("/ws/teleop?label=pilot", headers=OP) as ws:
@@ -129,7 +131,7 @@ def test_recording_holds_the_joint_values_the_console_reported_at_the_same_ticks
     moved = [servo[k][1]["measured_q_rad"][0] for k in ticks]
     assert max(moved) - min(moved) > 0.03  # the jog (at the unmapped speed cap) is in it
     # log times follow the core's clock: monotonic ticks, 10 ms apart at 100 Hz
-    for a, b in zip(ticks, ticks[1:], strict=False):
+    for a, b in itertools.pairwise(ticks):
         dt_ns = servo[b][0] - servo[a][0]
         dt_s = servo[b][1]["t_s"] - servo[a][1]["t_s"]
         assert abs(dt_ns / 1e9 - dt_s) < 1e-6
@@ -205,7 +207,7 @@ def test_both_eyes_decode_with_pyav_into_the_stamped_frames(recorded):
                 assert stamp is not None and stamp.eye == eye
                 stamps.append(stamp.counter)
         assert len(stamps) >= 10
-        assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
+        assert all(b > a for a, b in itertools.pairwise(stamps))
         counters.append(set(stamps))
     assert len(counters[0] & counters[1]) >= 10  # the same frame pairs in both eyes
 
