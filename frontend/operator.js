@@ -8,6 +8,7 @@ import { ClearancePlot } from "./plot.js";
 import { HeadTracker } from "./headtrack.js";
 import { renderRemap } from "./remap.js";
 import { ensureSession, logout, showLoginBox, stillLoggedIn } from "./session.js";
+import { setupRecorder } from "./recorder.js";
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
@@ -315,6 +316,7 @@ async function main() {
   window.__console = { ui, teleop, get mapping() { return mapping; } };
   setupVideo();
   setupViz();
+  setupRecorder(api, log, isOperator());
 }
 
 main().catch((e) => log(`console failed: ${e.message}`, true));

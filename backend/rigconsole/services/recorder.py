@@ -139,6 +139,10 @@ class Recorder:
             "directory": str(self.directory),
         }
 
+    def thread_ids(self) -> list[int]:
+        """The OS ids of the recorder's own threads (the bench reads their CPU time)."""
+        return [t.native_id for t in self._threads if t.native_id is not None]
+
     def files(self) -> list[Path]:
         return recording_files(self.directory)
 
