@@ -127,9 +127,13 @@ def _session(c: httpx.Client, seconds: float) -> dict[str, Any]:
     c.post("/api/recording/markers", json={"label": "after the plan"})
     rest = seconds - (time.monotonic() - t0)
     n += _episodes(c, max(rest, 0.0), stop)
-    return {"episodes": n, "scan": scan.status_code, "plan": plan.status_code,
-            "scan_detail": scan.json().get("detail") if scan.status_code != 202 else None,
-            "plan_detail": plan.json().get("detail") if plan.status_code != 201 else None}  # fmt: skip
+    return {
+        "episodes": n,
+        "scan": scan.status_code,
+        "plan": plan.status_code,
+        "scan_detail": scan.json().get("detail") if scan.status_code != 202 else None,
+        "plan_detail": plan.json().get("detail") if plan.status_code != 201 else None,
+    }
 
 
 def _seek_ms(path: Path, gop_s: float, repeats: int = 20) -> list[float]:
