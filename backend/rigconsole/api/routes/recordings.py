@@ -6,14 +6,14 @@ import re
 from pathlib import Path as FilePath
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Path, Request, Response, status
+from fastapi import APIRouter, HTTPException, Path, Query, Request, Response, status
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, Field
 
 from rigconsole.api.deps import AnyOperatorDep, ReaderDep, RigDep
 from rigconsole.api.openapi import errors
 from rigconsole.api.schemas import StrictBody
-from rigconsole.recording import inspect
+from rigconsole.recording import inspect, replay
 from rigconsole.recording.urdf import console_tree, urdf_xml
 from rigconsole.services.recorder import Recorder
 
@@ -148,3 +148,45 @@ def recording_info(name: NameParam, request: Request, _role: ReaderDep) -> dict[
     """What ``rigconsole record info`` prints: channels (topic, schema, encoding, message
     count), duration, whether the file was finished, and its markers."""
     return inspect.info(_file(request, name))
+
+
+@router.get(
+    "/recordings/{name}/timeline",
+    responses=errors(404),
+    summary="A recording's timeline, for the replay page",
+)
+def recording_timeline(
+    name: NameParam,
+    request: Request,
+    rig: RigDep,
+    _role: ReaderDep,
+    rate_hz: Annotated[float, Query(ge=1, le=100, description="samples per second")] = 20.0,
+) -> dict[str, Any]:
+    """Servo samples (measured joints, status, TCP, the DH frames' origins in the base frame),
+    the guard's clearance and margin, events and markers; ``t_ns`` from the first message."""
+    return replay.timeline(_file(request, name), rig.kin, rate_hz)
+
+
+@router.get(
+    "/recordings/{name}/frame",
+    response_class=Response,
+    responses={**errors(404), 200: {"content": {"image/jpeg": {}}, "description": "JPEG"}},
+    summary="One eye's picture at a time of a recording",
+)
+def recording_frame(
+    name: NameParam,
+    request: Request,
+    rig: RigDep,
+    _role: ReaderDep,
+    eye: Annotated[int, Query(ge=0, le=1, description="0 left, 1 right")],
+    t_unix_ns: Annotated[int, Query(ge=0, le=2**63 - 1, description="Unix nanoseconds")],
+) -> Response:
+    """Decoded from the recorded H.264 (the last keyframe before the time, then forward)."""
+    jpeg = replay.frame_jpeg(
+        _file(request, name), eye, t_unix_ns, rig.cfg.video.keyframe_interval_s
+    )
+    if jpeg is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, "no video at that time")
+    return Response(
+        jpeg, media_type="image/jpeg", headers={"Cache-Control": "private, max-age=3600"}
+    )
