@@ -14,7 +14,9 @@ import pytest
 from support.app import OP, SUPERVISOR, settings, wait_for
 from support.browser import artifacts_dir, chromium, live_server
 
-pytestmark = pytest.mark.browser
+pytestmark = [pytest.mark.browser, pytest.mark.timeout(600)]
+SEEK = """(v) => { const el = document.getElementById('timeline');
+  el.value = String(v); el.dispatchEvent(new Event('input')); }"""
 CONFIG = '[recorder]\nvideo = "always"\nflush_interval_s = 0.2\n'
 
 
@@ -65,16 +67,14 @@ def test_replay_shows_the_arm_and_the_video_moving_with_the_timeline(recording) 
             timeout=30_000,
         )
         start_arm, start_src = _arm_pixels(page), page.get_attribute("#eye0", "src")
-        page.fill("#timeline", "900")
-        page.dispatch_event("#timeline", "input")
+        page.evaluate(SEEK, 900)
         page.wait_for_function(
             f"document.getElementById('eye0').src !== {start_src!r}"
             " && document.getElementById('eye0').naturalWidth === 800",
             timeout=30_000,
         )
         assert _arm_pixels(page) != start_arm  # the base turned: the drawn arm moved
-        page.fill("#timeline", "0")
-        page.dispatch_event("#timeline", "input")
+        page.evaluate(SEEK, 0)
         page.click("#play")
         page.wait_for_function("window.__replay.t > 5e8", timeout=30_000)
         page.click("#play")

@@ -7,8 +7,8 @@ recorder). Phase "off": recording off, teleop-like jog episodes for ``--baseline
 episodes, a local scan, a plan executed, and markers. Per phase the core's servo period p99
 (its own 2000-tick window, read at the phase's end, so a phase lasts at least 20 s). The
 recorder's CPU is its two threads' (sampler and writer) from /proc/self/task, as a fraction of
-one core; MB per minute from the files; seek: open the finished file and read everything from
-a keyframe interval before a random time to just after it (servo, both eyes), p95 of 20.
+one core; MB per minute from the files; seek: what the replay page does at a random time of the
+finished file (both eyes decoded from their last keyframe, the servo sample), p95 of 20.
 """
 
 from __future__ import annotations
@@ -30,13 +30,13 @@ from mcap.reader import make_reader
 
 from rigconsole.bench.live import live_server
 from rigconsole.recording.inspect import info
+from rigconsole.recording.replay import frame_jpeg
 from rigconsole.settings import Settings
 
 OPERATOR = "bench-operator-0123456789abcdef"
 SUPERVISOR = "bench-supervisor-0123456789abcdef"
 H = {"Authorization": f"Bearer {OPERATOR}"}
 CONFIG = '[recorder]\nenabled = false\nvideo = "always"\n'
-SEEK_TOPICS = ["/rig/servo", "/camera/left/video", "/camera/right/video"]
 
 
 def parse(argv: Sequence[str], quick: bool) -> argparse.Namespace:
@@ -136,25 +136,24 @@ def _session(c: httpx.Client, seconds: float) -> dict[str, Any]:
     }
 
 
-def _seek_ms(path: Path, gop_s: float, repeats: int = 20) -> list[float]:
+def _seek_ms(path: Path, repeats: int = 20) -> list[float]:
+    """The replay page's seek: both eyes' pictures at a random time (each decoded from its
+    last keyframe) and the servo sample there, from the finished file."""
     rng = random.Random(9)
     with open(path, "rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        assert summary is not None and summary.statistics is not None
-        t0, t1 = summary.statistics.message_start_time, summary.statistics.message_end_time
-        out = []
-        for _ in range(repeats):
-            t = rng.randint(t0, t1)
-            start = time.perf_counter()
-            begin_ns, end_ns = max(t0, t - int(gop_s * 1e9)), t + 50_000_000
-            messages = reader.iter_messages(
-                topics=SEEK_TOPICS, start_time=begin_ns, end_time=end_ns
-            )
-            got = sum(1 for _ in messages)
-            out.append((time.perf_counter() - start) * 1000)
-            if got == 0:
-                raise RuntimeError("a seek found nothing")
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    t0, t1 = summary.statistics.message_start_time, summary.statistics.message_end_time
+    out = []
+    for _ in range(repeats):
+        t = rng.randint(t0, t1)
+        start = time.perf_counter()
+        pictures = [frame_jpeg(path, eye, t) for eye in (0, 1)]
+        with open(path, "rb") as f:
+            servo = next(make_reader(f).iter_messages(topics=["/rig/servo"], starting_at=t), None)
+        out.append((time.perf_counter() - start) * 1000)
+        if None in pictures or (servo is None and t < t1 - 100_000_000):
+            raise RuntimeError("a seek found nothing")
     return out
 
 
@@ -187,7 +186,6 @@ def run(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str, 
         while c.get("/api/recording").json()["file"] is not None and time.monotonic() < deadline:
             time.sleep(0.2)
         files = app.state.recorder.files()
-        gop_s = app.state.config.video.keyframe_interval_s
     total = sum(p.stat().st_size for p in files)
     yield {"phase": "on", "seconds": wall_s, **did, "servo_period_ms_p99": p99_on,
            "recorder_cpu_s": cpu_s, "files": len(files), "bytes": total,
@@ -195,7 +193,7 @@ def run(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str, 
     last = info(files[-1])
     yield {"phase": "file", "file": last["file"], "duration_s": last["duration_s"],
            "channels": {ch["topic"]: ch["messages"] for ch in last["channels"]}}  # fmt: skip
-    seeks = _seek_ms(files[-1], gop_s)
+    seeks = _seek_ms(files[-1])
     coverage = _tick_coverage(files[-1])
     yield {
         "bench": "recorder",

@@ -97,36 +97,39 @@ def timeline(path: Path, kin: ArmKinematics, rate_hz: float = 20.0) -> dict[str,
     }
 
 
-def _video_messages(path: Path, topic: str, start_ns: int, end_ns: int) -> list[tuple[int, bytes]]:
-    """(log time, H.264 access unit) of one eye between the two times."""
-    if complete(path):  # through the chunk index: only the chunks around the time are read
+def _since_keyframe(path: Path, topic: str, t_ns: int) -> list[bytes]:
+    """One eye's access units from the last keyframe at or before ``t_ns`` up to it (read
+    backwards through the chunk index; a slow encoder's keyframes can be far apart)."""
+    units: list[bytes] = []
+    if complete(path):
         with open(path, "rb") as f:
-            reader = make_reader(f)
-            found = reader.iter_messages(topics=[topic], start_time=start_ns, end_time=end_ns + 1)
-            raw = [(m.log_time, m.data) for _, _, m in found]
-    else:
-        raw = [
-            (r.message.log_time, r.message.data)
-            for r in read_messages(path)
-            if r.channel.topic == topic and start_ns <= r.message.log_time <= end_ns
-        ]
-    return [(t, CompressedVideo.FromString(d).data) for t, d in raw]
+            found = make_reader(f).iter_messages(topics=[topic], ending_at=t_ns, reverse=True)
+            for _, _, m in found:
+                units.append(CompressedVideo.FromString(m.data).data)
+                if is_keyframe(units[-1]):
+                    return units[::-1]
+        return []
+    for r in read_messages(path):  # an unfinished file: forward from the start
+        if r.channel.topic == topic and r.message.log_time <= t_ns:
+            data = CompressedVideo.FromString(r.message.data).data
+            units = [data] if is_keyframe(data) else [*units, data] if units else []
+    return units
 
 
-def frame_jpeg(path: Path, eye: int, t_unix_ns: int, gop_s: float) -> bytes | None:
+def _first_keyframe(path: Path, topic: str) -> list[bytes]:
+    for r in read_messages(path):
+        if r.channel.topic == topic:
+            data = CompressedVideo.FromString(r.message.data).data
+            if is_keyframe(data):
+                return [data]
+    return []
+
+
+def frame_jpeg(path: Path, eye: int, t_unix_ns: int) -> bytes | None:
     """One eye's picture at ``t_unix_ns``: decoded from the last keyframe at or before it (or,
     before the video's first keyframe, that keyframe's picture)."""
-    span_ns = int((gop_s + 0.5) * 1e9)
-    units = _video_messages(
-        path, VIDEO[eye].topic, max(0, t_unix_ns - span_ns), t_unix_ns + span_ns
-    )
-    before = [d for t, d in units if t <= t_unix_ns]
-    keys = [i for i, d in enumerate(before) if is_keyframe(d)]
-    if keys:
-        packets = before[keys[-1] :]
-    else:
-        after = [d for t, d in units if t > t_unix_ns and is_keyframe(d)]
-        packets = after[:1]
+    topic = VIDEO[eye].topic
+    packets = _since_keyframe(path, topic, t_unix_ns) or _first_keyframe(path, topic)
     if not packets:
         return None
     codec = av.CodecContext.create("h264", "r")

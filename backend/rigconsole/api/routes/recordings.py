@@ -176,15 +176,12 @@ def recording_timeline(
 def recording_frame(
     name: NameParam,
     request: Request,
-    rig: RigDep,
     _role: ReaderDep,
     eye: Annotated[int, Query(ge=0, le=1, description="0 left, 1 right")],
     t_unix_ns: Annotated[int, Query(ge=0, le=2**63 - 1, description="Unix nanoseconds")],
 ) -> Response:
     """Decoded from the recorded H.264 (the last keyframe before the time, then forward)."""
-    jpeg = replay.frame_jpeg(
-        _file(request, name), eye, t_unix_ns, rig.cfg.video.keyframe_interval_s
-    )
+    jpeg = replay.frame_jpeg(_file(request, name), eye, t_unix_ns)
     if jpeg is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "no video at that time")
     return Response(
