@@ -195,12 +195,19 @@ def run(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str, 
            "channels": {ch["topic"]: ch["messages"] for ch in last["channels"]}}  # fmt: skip
     seeks = _seek_ms(files[-1])
     coverage = _tick_coverage(files[-1])
-    yield {
+    yield _summary(total, cpu_s, wall_s, p99_off, p99_on, seeks, coverage, status, load0, quick)
+
+
+def _summary(total: int, cpu_s: float, wall_s: float, p99_off: float, p99_on: float,
+             seeks: list[float], coverage: float, status: dict[str, Any], load0: float,
+             quick: bool) -> dict[str, Any]:  # fmt: skip
+    seek_p95 = statistics.quantiles(seeks, n=20)[-1]
+    return {
         "bench": "recorder",
         "mb_per_min": total / 1e6 / (wall_s / 60.0),
         "cpu_frac": cpu_s / wall_s,
         "servo_p99_ratio": p99_on / p99_off if p99_off > 0 else None,
-        "seek_ms_p95": statistics.quantiles(seeks, n=20)[-1],
+        "seek_ms_p95": seek_p95,
         "servo_period_ms_p99_off": p99_off,
         "servo_period_ms_p99_on": p99_on,
         "recording_s": wall_s,
@@ -209,7 +216,7 @@ def run(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str, 
         "targets": {
             "servo_p99_ratio_le_1_05": p99_on <= 1.05 * p99_off,
             "cpu_frac_le_0_05": cpu_s / wall_s <= 0.05,
-            "seek_ms_p95_le_200": statistics.quantiles(seeks, n=20)[-1] <= 200,
+            "seek_ms_p95_le_200": seek_p95 <= 200,
         },
         "loadavg_start": load0,
         "loadavg_end": os.getloadavg()[0],

@@ -40,33 +40,41 @@ def _decimated(samples: list[tuple[int, dict[str, Any]]], period_ns: int) -> lis
     return out
 
 
-def timeline(path: Path, kin: ArmKinematics, rate_hz: float = 20.0) -> dict[str, Any]:
-    """Servo samples (time, measured joints, status, TCP, the DH frames' origins), guard samples
-    (clearance, margin, status), events and markers; times in ns from the first message."""
-    servo, guard, events, markers, videos = [], [], [], [], set()
+def _collect(path: Path) -> dict[str, Any]:
+    """The timeline's topics, in log-time order, and the first message's time."""
+    got: dict[str, Any] = {"servo": [], "guard": [], "events": [], "markers": [], "video": set()}
     t0: int | None = None
     for r in read_messages(path):
         t = r.message.log_time
         t0 = t if t0 is None else min(t0, t)
         topic = r.channel.topic
         if topic == "/rig/servo":
-            servo.append((t, json.loads(r.message.data)))
+            got["servo"].append((t, json.loads(r.message.data)))
         elif topic == "/guard":
-            guard.append((t, json.loads(r.message.data)))
+            got["guard"].append((t, json.loads(r.message.data)))
         elif topic == "/events/detail":
             e = json.loads(r.message.data)
-            events.append(
-                {"t_ns": t, "kind": e["kind"], "role": e["role"], "message": e["message"]}
-            )
+            got["events"].append({"t_ns": t, "kind": e["kind"], "role": e["role"],
+                                  "message": e["message"]})  # fmt: skip
         elif topic == "/markers":
-            markers.append({"t_ns": t, **json.loads(r.message.data)})
+            got["markers"].append({"t_ns": t, **json.loads(r.message.data)})
         elif topic.startswith("/camera/"):
-            videos.add(topic)
+            got["video"].add(topic)
+    got["t0"] = t0 or 0
+    return got
+
+
+def timeline(path: Path, kin: ArmKinematics, rate_hz: float = 20.0) -> dict[str, Any]:
+    """Servo samples (time, measured joints, status, TCP, the DH frames' origins), guard samples
+    (clearance, margin, status), events and markers; times in ns from the first message."""
+    got = _collect(path)
+    servo, guard, events, markers, videos = (
+        got["servo"], got["guard"], got["events"], got["markers"], got["video"])  # fmt: skip
     period = int(1e9 / rate_hz)
     servo_d, guard_d = _decimated(servo, period), _decimated(guard, period)
     q = np.array([rec["measured_q_rad"] for _, rec in servo_d]).reshape(-1, 5)
     frames = kin.frames(q)[:, :, :3, 3] if len(q) else np.empty((0, 6, 3))
-    base = t0 or 0
+    base = got["t0"]
     return {
         "start_unix_ns": base,
         "end_unix_ns": max([t for t, _ in servo] + [base]),
