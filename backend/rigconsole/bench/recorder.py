@@ -159,7 +159,11 @@ def _seek_ms(path: Path, repeats: int = 20) -> list[float]:
 
 def run(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str, Any]]:
     args = parse(argv, quick)
-    tmp = Path(tempfile.mkdtemp(prefix="bench-recorder-"))
+    with tempfile.TemporaryDirectory(prefix="bench-recorder-") as d:  # the files go with it
+        yield from _run(Path(d), args, quick)
+
+
+def _run(tmp: Path, args: argparse.Namespace, quick: bool) -> Iterator[dict[str, Any]]:
     (tmp / "bench.toml").write_text(CONFIG)
     settings = Settings(operator_token=OPERATOR, supervisor_token=SUPERVISOR,
                         db_path=str(tmp / "bench.db"), time_scale=10.0, port=0, viser_port=0,
