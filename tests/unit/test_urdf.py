@@ -10,7 +10,15 @@ import pytest
 from rigconsole.config import load_config
 from rigconsole.kinematics.arm import ArmKinematics
 from rigconsole.kinematics.head import head_point_to_base, pose_base_head
-from rigconsole.recording.urdf import ROOT_LINK, robot_tree, rpy_matrix, rpy_of, urdf_xml
+from rigconsole.recording.urdf import (
+    ROOT_LINK,
+    compose,
+    quaternion,
+    robot_tree,
+    rpy_matrix,
+    rpy_of,
+    urdf_xml,
+)
 from rigconsole.sim.cameras import CAMERA_OFFSET_HEAD_M
 
 yourdfpy = pytest.importorskip("yourdfpy", reason="pip install yourdfpy (the [test] extra)")
@@ -115,3 +123,39 @@ def test_rpy_round_trips_including_gimbal_lock():
     for r, p, y in [*rng.uniform(-3, 3, size=(100, 3)), (0.2, np.pi / 2, 0.5), (0, -np.pi / 2, 1)]:
         R = rpy_matrix(r, p, y)
         assert np.allclose(rpy_matrix(*rpy_of(R)), R, atol=1e-12)
+
+
+def test_quaternion_transforms_agree_with_the_matrices():
+    """The recorder's per-tick /tf and TCP (plain-float quaternions) equal the tree's matrix
+    transforms, which the tests above hold to yourdfpy and kinematics/."""
+    tree = _tree()
+    qs, ptus = _random_configs(100, seed=5)
+    kin = ArmKinematics(CFG.arm)
+    for q, (pan, tilt) in zip(qs, ptus, strict=True):
+        values = {**dict(zip(JOINTS, q, strict=True)), "ptu_pan": pan, "ptu_tilt": tilt}
+        mats = tree.transforms(values)
+        quats = tree.quat_transforms(values)
+        for (p, c, T), (p2, c2, t, quat) in zip(mats, quats, strict=True):
+            assert (p, c) == (p2, c2)
+            assert np.allclose(t, T[:3, 3], atol=1e-12)
+            assert np.allclose(quat_matrix(quat), T[:3, :3], atol=1e-12)
+        tcp_t, tcp_q = compose(quats, "tcp")
+        assert np.max(np.abs(np.array(tcp_t) - kin.tcp_m(q))) < TOL_M
+        assert np.allclose(quat_matrix(tcp_q), kin.frames(q)[5][:3, :3], atol=1e-9)
+
+
+def quat_matrix(q):
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
+
+
+def test_matrix_to_quaternion_on_every_branch():
+    rng = np.random.default_rng(8)
+    cases = [rpy_matrix(*a) for a in rng.uniform(-3.2, 3.2, size=(300, 3))]
+    cases += [rpy_matrix(np.pi, 0, 0), rpy_matrix(0, np.pi, 0), rpy_matrix(0, 0, np.pi)]
+    for R in cases:
+        assert np.allclose(quat_matrix(quaternion(R)), R, atol=1e-12)

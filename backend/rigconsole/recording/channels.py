@@ -32,7 +32,7 @@ from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
 from google.protobuf.descriptor_pb2 import FileDescriptorSet
 from numpy.typing import NDArray
 
-from rigconsole.recording.urdf import ROOT_LINK
+from rigconsole.recording.urdf import ROOT_LINK, Quat, QuatTransform
 
 F64 = NDArray[np.float64]
 
@@ -130,50 +130,33 @@ def finite_or_none(value: float | None) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
-def _quaternion(R: F64) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix (Shepperd's method)."""
-    t = R[0, 0] + R[1, 1] + R[2, 2]
-    if t > 0:
-        s = 2.0 * math.sqrt(t + 1.0)
-        return ((R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, s / 4)
-    i = int(np.argmax([R[0, 0], R[1, 1], R[2, 2]]))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * math.sqrt(max(1.0 + R[i, i] - R[j, j] - R[k, k], 1e-300))
-    q = [0.0, 0.0, 0.0, 0.0]
-    q[i] = s / 4
-    q[j] = (R[j, i] + R[i, j]) / s
-    q[k] = (R[k, i] + R[i, k]) / s
-    q[3] = (R[k, j] - R[j, k]) / s
-    return q[0], q[1], q[2], q[3]
-
-
-def frame_transforms(t_ns: int, transforms: list[tuple[str, str, F64]]) -> bytes:
+def frame_transforms(t_ns: int, transforms: list[QuatTransform]) -> bytes:
+    """``RobotTree.quat_transforms`` at one instant."""
     msg = FrameTransforms()
-    for parent, child, T in transforms:
+    for parent, child, (x, y, z), (qx, qy, qz, qw) in transforms:
         tf = msg.transforms.add()
         tf.timestamp.FromNanoseconds(t_ns)
         tf.parent_frame_id, tf.child_frame_id = parent, child
-        tf.translation.x, tf.translation.y, tf.translation.z = (float(v) for v in T[:3, 3])
-        x, y, z, w = _quaternion(T[:3, :3])
-        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = x, y, z, w
+        tf.translation.x, tf.translation.y, tf.translation.z = x, y, z
+        tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = qx, qy, qz, qw
     return bytes(msg.SerializeToString())
 
 
-def pose_in_frame(t_ns: int, T: F64, frame_id: str = ROOT_LINK) -> bytes:
+def pose_in_frame(t_ns: int, t_m: tuple[float, ...], q: Quat, frame_id: str = ROOT_LINK) -> bytes:
     msg = PoseInFrame(frame_id=frame_id)
     msg.timestamp.FromNanoseconds(t_ns)
     p = msg.pose.position
-    p.x, p.y, p.z = (float(v) for v in T[:3, 3])
+    p.x, p.y, p.z = t_m
     o = msg.pose.orientation
-    o.x, o.y, o.z, o.w = _quaternion(T[:3, :3])
+    o.x, o.y, o.z, o.w = q
     return bytes(msg.SerializeToString())
 
 
-def joint_states(t_ns: int, names: list[str], q_rad: F64, qd_rad_s: F64) -> bytes:
+def joint_states(t_ns: int, names: list[str], q_rad: list[float], qd_rad_s: list[float]) -> bytes:
     msg = JointStates()
     msg.timestamp.FromNanoseconds(t_ns)
     for name, q, qd in zip(names, q_rad, qd_rad_s, strict=True):
-        msg.joints.add(name=name, position=float(q), velocity=float(qd))
+        msg.joints.add(name=name, position=q, velocity=qd)
     return bytes(msg.SerializeToString())
 
 

@@ -9,11 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from rigconsole.kinematics.arm import ArmKinematics
 from rigconsole.recording import channels as ch
-from rigconsole.recording.urdf import RobotTree
+from rigconsole.recording.urdf import RobotTree, compose
 
 if TYPE_CHECKING:
     from rigconsole.core.state import CoreState
@@ -25,7 +22,6 @@ Distances = Callable[[tuple[float, ...]], list[float]]
 class StateEncoder:
     def __init__(
         self,
-        kin: ArmKinematics,
         tree: RobotTree,
         joint_names: list[str],
         *,
@@ -34,7 +30,6 @@ class StateEncoder:
         mono_to_unix_s: float,
     ) -> None:
         """``mono_to_unix_s``: add to a monotonic time to get Unix time (log times)."""
-        self.kin = kin
         self.tree = tree
         self.joint_names = joint_names
         self.tf_period_s = tf_period_s
@@ -59,13 +54,14 @@ class StateEncoder:
             return []
         self._last_tick = loop.tick
         t_ns = self.t_ns(loop.t_s)
-        q = np.asarray(loop.measured_q_rad, dtype=np.float64)
-        frames = self.kin.frames(q)
+        q = loop.measured_q_rad.tolist()
+        tfs = self.tree.quat_transforms(self._joint_values(state, q))
+        tcp_m, tcp_q = compose(tfs, "tcp")
         out: list[Message] = [
-            (ch.SERVO.topic, t_ns, ch.encode_json(self._servo(state, frames[-1][:3, 3]))),
+            (ch.SERVO.topic, t_ns, ch.encode_json(self._servo(state, q, tcp_m))),
             (ch.JOINT_STATES.topic, t_ns,
-             ch.joint_states(t_ns, self.joint_names, q, loop.setpoint_qd_rad_s)),
-            (ch.TCP.topic, t_ns, ch.pose_in_frame(t_ns, frames[-1])),
+             ch.joint_states(t_ns, self.joint_names, q, loop.setpoint_qd_rad_s.tolist())),
+            (ch.TCP.topic, t_ns, ch.pose_in_frame(t_ns, tcp_m, tcp_q)),
         ]  # fmt: skip
         command = (loop.command_source, loop.command_seq, state.command_id)
         if command != self._last_command:
@@ -79,17 +75,23 @@ class StateEncoder:
         out.extend(self._devices(state, t_ns))
         if loop.t_s - self._last_tf_s >= self.tf_period_s:
             self._last_tf_s = loop.t_s
-            out.append((ch.TF.topic, t_ns, ch.frame_transforms(t_ns, self._tf(state, q))))
+            out.append((ch.TF.topic, t_ns, ch.frame_transforms(t_ns, tfs)))
         return out
 
-    def _servo(self, state: CoreState, tcp_m: Any) -> dict[str, Any]:
+    def _joint_values(self, state: CoreState, q: list[float]) -> dict[str, float]:
+        values = dict(zip(self.joint_names, q, strict=True))
+        pan, tilt = state.ptu.value
+        values["ptu_pan"], values["ptu_tilt"] = float(pan), float(tilt)
+        return values
+
+    def _servo(self, state: CoreState, q: list[float], tcp_m: Any) -> dict[str, Any]:
         loop = state.loop
         return {
             "t_s": loop.t_s,
             "tick": loop.tick,
-            "setpoint_q_rad": loop.setpoint_q_rad,
-            "setpoint_qd_rad_s": loop.setpoint_qd_rad_s,
-            "measured_q_rad": loop.measured_q_rad,
+            "setpoint_q_rad": loop.setpoint_q_rad.tolist(),
+            "setpoint_qd_rad_s": loop.setpoint_qd_rad_s.tolist(),
+            "measured_q_rad": q,
             "tcp_m": tcp_m,
             "status": loop.status.value,
             "mode": loop.mode.value,
@@ -144,9 +146,3 @@ class StateEncoder:
                    "fault": ranges.fault}  # fmt: skip
             out.append((ch.RANGES.topic, t_ns, ch.encode_json(rec)))
         return out
-
-    def _tf(self, state: CoreState, q: Any) -> list[tuple[str, str, Any]]:
-        pan, tilt = state.ptu.value
-        values = dict(zip(self.joint_names, (float(v) for v in q), strict=True))
-        values.update(ptu_pan=float(pan), ptu_tilt=float(tilt))
-        return self.tree.transforms(values)

@@ -59,10 +59,63 @@ class Shape:
     group: str = ""
 
 
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]  # x, y, z, w
+QuatTransform = tuple[str, str, tuple[float, ...], Quat]
+
+
+def quaternion(R: F64) -> Quat:
+    """(x, y, z, w) of a rotation matrix (Shepperd's method, plain floats)."""
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    t = a + e + i
+    if t > 0:
+        s = 2.0 * math.sqrt(t + 1.0)
+        return ((h - f) / s, (c - g) / s, (d - b) / s, s / 4)
+    if a >= e and a >= i:
+        s = 2.0 * math.sqrt(1.0 + a - e - i)
+        return (s / 4, (b + d) / s, (c + g) / s, (h - f) / s)
+    if e >= i:
+        s = 2.0 * math.sqrt(1.0 + e - a - i)
+        return ((b + d) / s, s / 4, (f + h) / s, (c - g) / s)
+    s = 2.0 * math.sqrt(1.0 + i - a - e)
+    return ((c + g) / s, (f + h) / s, s / 4, (d - b) / s)
+
+
+def quat_mul(p: Quat, q: Quat) -> Quat:
+    px, py, pz, pw = p
+    qx, qy, qz, qw = q
+    return (pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+            pw * qw - px * qx - py * qy - pz * qz)  # fmt: skip
+
+
+def quat_rotate(q: Quat, v: tuple[float, ...]) -> Vec3:
+    x, y, z, w = q
+    vx, vy, vz = v
+    tx, ty, tz = 2 * (y * vz - z * vy), 2 * (z * vx - x * vz), 2 * (x * vy - y * vx)
+    return (vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz,
+            vz + w * tz + x * ty - y * tx)  # fmt: skip
+
+
+def compose(transforms: list[QuatTransform], link: str) -> tuple[Vec3, Quat]:
+    """The pose of ``link`` in the root frame from :meth:`RobotTree.quat_transforms`."""
+    poses: dict[str, tuple[Vec3, Quat]] = {ROOT_LINK: ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))}
+    for parent, child, t, q in transforms:
+        if parent in poses:
+            pt, pq = poses[parent]
+            r = quat_rotate(pq, t)
+            poses[child] = ((pt[0] + r[0], pt[1] + r[1], pt[2] + r[2]), quat_mul(pq, q))
+            if child == link:
+                break
+    return poses[link]
+
+
 @dataclass
 class RobotTree:
     joints: list[Joint]
     shapes: dict[str, list[Shape]] = field(default_factory=dict)
+    _quat_origins: list[tuple[tuple[float, ...], Quat]] = field(default_factory=list)
 
     @property
     def links(self) -> list[str]:
@@ -80,6 +133,25 @@ class RobotTree:
             if j.revolute:
                 T = T @ _rotation(j.axis, values_rad.get(j.name, 0.0))
             out.append((j.parent, j.child, T))
+        return out
+
+    def quat_transforms(self, values_rad: dict[str, float]) -> list[QuatTransform]:
+        """:meth:`transforms` as (parent, child, translation, quaternion (x, y, z, w)), in plain
+        floats: a revolute joint turns about its frame's origin, so its translation is the
+        origin's and its rotation the origin's times the axis rotation (cheap enough to run
+        every servo tick; held to :meth:`transforms` by the tests)."""
+        if not self._quat_origins:
+            self._quat_origins = [
+                (tuple(float(v) for v in j.origin[:3, 3]), quaternion(j.origin[:3, :3]))
+                for j in self.joints
+            ]
+        out = []
+        for j, (t, q) in zip(self.joints, self._quat_origins, strict=True):
+            if j.revolute:
+                half = 0.5 * values_rad.get(j.name, 0.0)
+                s = math.sin(half)
+                q = quat_mul(q, (j.axis[0] * s, j.axis[1] * s, j.axis[2] * s, math.cos(half)))
+            out.append((j.parent, j.child, t, q))
         return out
 
     def poses_root(self, values_rad: dict[str, float]) -> dict[str, F64]:

@@ -54,7 +54,7 @@ class Recorder:
         names = [j.name for j in rig.cfg.arm.joints]
         self.tree = console_tree(rig.cfg)
         self.urdf = urdf_xml(self.tree)
-        self.encoder = StateEncoder(rig.kin, self.tree, names, tf_period_s=1.0 / cfg.tf_rate_hz,
+        self.encoder = StateEncoder(self.tree, names, tf_period_s=1.0 / cfg.tf_rate_hz,
                                     distances_m=rig.distances_m,
                                     mono_to_unix_s=time.time() - time.monotonic())  # fmt: skip
         self.file = RotatingMcap(directory, cfg, on_new_file=self._new_file)
