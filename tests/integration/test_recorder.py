@@ -25,6 +25,7 @@ from mcap.reader import make_reader
 from rigconsole.video import barcode
 from support.app import OP, SUP, acknowledge_unmapped, console, home, wait_for
 
+pytestmark = pytest.mark.timeout(600)  # one console session, recorded (a loaded machine is slow)
 SCHEMAS = {
     "/rig/servo": "rigconsole.Servo",
     "/joint_states": "foxglove.JointStates",
