@@ -94,6 +94,21 @@ def _hw(args: argparse.Namespace) -> int:
     return 0 if outcome == "passed" else 1
 
 
+def _record(args: argparse.Namespace) -> int:
+    """``rigconsole record info FILE``: channels, message counts, duration (recording/)."""
+    from pathlib import Path
+
+    from rigconsole.recording.inspect import format_info, info
+
+    path = Path(args.file)
+    if not path.is_file():
+        print(f"no such file: {path}", file=sys.stderr)
+        return 2
+    got = info(path)
+    print(json.dumps(got) if args.json else format_info(got))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -114,12 +129,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     check.add_argument("--report", help="where the JSON report goes")
     check.add_argument("--emulate", action="store_true", help="rehearse on the emulator")
     check.add_argument("--yes", action="store_true", help="answer yes (with --emulate only)")
+    record = sub.add_parser("record", help="flight recordings (MCAP)")
+    record_sub = record.add_subparsers(dest="action", required=True)
+    record_info = record_sub.add_parser("info", help="channels, message counts and duration")
+    record_info.add_argument("file")
+    record_info.add_argument("--json", action="store_true", help="one JSON object")
     # a bench's own options (``bench load --seconds 10``) pass through to it
     args, extra = parser.parse_known_args(argv)
+    if args.command in ("hw", "record") and extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if args.command == "hw":
-        if extra:
-            parser.error(f"unrecognized arguments: {' '.join(extra)}")
         return _hw(args)
+    if args.command == "record":
+        return _record(args)
     if args.command == "serve":
         if extra:
             parser.error(f"unrecognized arguments: {' '.join(extra)}")

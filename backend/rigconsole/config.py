@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from rigconsole.er4u_config import ArmDeviceConfig
 from rigconsole.limits_config import LimitsConfig
 from rigconsole.operator_config import GamepadConfig, SessionConfig, TeleopConfig
+from rigconsole.recorder_config import RecorderConfig
 from rigconsole.scan_params import ScanConfig
 
 DEFAULT_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
@@ -33,6 +34,7 @@ DEFAULT_FILES = (
     "scan.toml",
     "sessions.toml",
     "limits.toml",
+    "recorder.toml",
 )
 
 Vec3 = tuple[float, float, float]
@@ -426,6 +428,7 @@ class ConsoleConfig(_Frozen):
     gamepad: GamepadConfig  # config/gamepad.toml
     sessions: SessionConfig = SessionConfig()  # config/sessions.toml
     limits: LimitsConfig = LimitsConfig()  # config/limits.toml
+    recorder: RecorderConfig = RecorderConfig()  # config/recorder.toml
 
     @model_validator(mode="after")
     def _guard_off_only_in_simulation(self) -> ConsoleConfig:
