@@ -8,6 +8,7 @@ import { ClearancePlot } from "./plot.js";
 import { HeadTracker } from "./headtrack.js";
 import { renderRemap } from "./remap.js";
 import { ensureSession, logout, showLoginBox, stillLoggedIn } from "./session.js";
+import { showContextBanner } from "./context.js";
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
@@ -270,6 +271,7 @@ function loggedOut(why) {
 }
 
 async function main() {
+  showContextBanner($("insecure")); // before the login: the page says why there is no gamepad
   const { session, params: hash, error } = await ensureSession();
   if (!session) { showLogin(error); return; }
   if (hash.get("view") === "3d") { location.replace("/viz/"); return; } // the printed 3D view URL

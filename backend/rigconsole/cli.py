@@ -13,10 +13,12 @@ from rigconsole.config import ConfigError
 
 
 def _serve(args: argparse.Namespace) -> int:
-    import uvicorn
+    import asyncio
+
     from pydantic import ValidationError
 
-    from rigconsole.app import create_app
+    from rigconsole import serving
+    from rigconsole.app import create_app, effective_config
     from rigconsole.settings import Settings
 
     overrides: dict[str, object] = {}
@@ -26,19 +28,34 @@ def _serve(args: argparse.Namespace) -> int:
         overrides["host"] = args.host
     if args.port is not None:
         overrides["port"] = args.port
+    for name in ("certfile", "keyfile", "data_dir"):
+        if getattr(args, name):
+            overrides[name] = Path(getattr(args, name))
+    if args.self_signed:
+        overrides["tls_self_signed_host"] = args.self_signed
+    if args.redirect_http_port is not None:
+        overrides["http_redirect_port"] = args.redirect_http_port
+    if args.trusted_proxy:
+        overrides["trusted_proxies"] = args.trusted_proxy
     try:
         settings = Settings(**overrides)  # type: ignore[arg-type]
         settings, generated = settings.with_generated_tokens()
-        app = create_app(settings)
-    except (ConfigError, ValidationError, ValueError) as exc:
+        cfg = effective_config(settings)
+        tls = serving.tls_files(settings, cfg.storage.db_path)
+        app = create_app(settings, config=cfg)
+    except (ConfigError, ValidationError, ValueError, OSError) as exc:
         print(f"rigconsole: refused to start: {exc}", file=sys.stderr)
         return 2
-    base = f"http://{settings.host}:{settings.port}"
+    scheme = "https" if tls is not None else "http"
+    host = settings.tls_self_signed_host or settings.host
+    base = f"{scheme}://{host}:{settings.port}"
     note = "generated for this run" if generated else "from the environment"
     print(f"rigconsole {base}  (tokens {note})", flush=True)
+    for line in serving.start_lines(settings, tls):
+        print(line, flush=True)
     for line in page_urls(base, settings.operator_token, settings.supervisor_token, settings.viz):
         print(line, flush=True)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
+    asyncio.run(serving.serve(app, settings, tls))
     return 0
 
 
@@ -81,6 +98,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     serve.add_argument("--config", help="a TOML file layered over config/ defaults")
     serve.add_argument("--host", help="bind address (default 127.0.0.1)")
     serve.add_argument("--port", type=int, help="web port (default 8000)")
+    serve.add_argument("--certfile", help="serve HTTPS with this PEM certificate (chain)")
+    serve.add_argument("--keyfile", help="... and this PEM private key")
+    serve.add_argument(
+        "--self-signed",
+        metavar="HOST",
+        help="serve HTTPS with a self-signed certificate for HOST (made once, in the data dir)",
+    )
+    serve.add_argument("--data-dir", help="where a generated certificate goes (default: the db's)")
+    serve.add_argument(
+        "--redirect-http-port",
+        type=int,
+        help="with HTTPS: also listen for plain HTTP here, only to redirect to HTTPS",
+    )
+    serve.add_argument(
+        "--trusted-proxy",
+        action="append",
+        metavar="IP",
+        help="believe X-Forwarded-For/-Proto from this reverse proxy address (repeatable)",
+    )
     bench = sub.add_parser("bench", help="run a benchmark; prints JSON lines")
     bench.add_argument("name")
     bench.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")

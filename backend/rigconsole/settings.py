@@ -34,6 +34,18 @@ class Settings(BaseSettings):
     video: bool = True
     # the live 3D view at /viz/ (RIGCONSOLE_VIZ=0 turns it off; viser binds 127.0.0.1 only)
     viz: bool = True
+    # HTTPS (tls.py, serving.py): a certificate and key, or a self-signed certificate for
+    # ``tls_self_signed_host`` made on first start in ``data_dir`` (default: the database's
+    # directory). With HTTPS, plain HTTP is off unless ``http_redirect_port`` is set: that
+    # port then only redirects to HTTPS.
+    certfile: Path | None = None
+    keyfile: Path | None = None
+    tls_self_signed_host: str | None = None
+    data_dir: Path | None = None
+    http_redirect_port: int | None = Field(None, ge=0, le=65535)
+    # X-Forwarded-For / -Proto are believed only from these addresses (a reverse proxy's);
+    # empty: never (uvicorn's default would trust 127.0.0.1)
+    trusted_proxies: list[str] = []
 
     @model_validator(mode="after")
     def _tokens(self) -> Settings:
@@ -45,9 +57,19 @@ class Settings(BaseSettings):
             raise ValueError(
                 "RIGCONSOLE_OPERATOR_TOKEN and RIGCONSOLE_SUPERVISOR_TOKEN are required"
             )
+        if (self.certfile is None) != (self.keyfile is None):
+            raise ValueError("certfile and keyfile go together")
+        if self.certfile is not None and self.tls_self_signed_host:
+            raise ValueError("give a certificate or ask for a self-signed one, not both")
+        if self.http_redirect_port is not None and not self.tls_enabled:
+            raise ValueError("http_redirect_port needs HTTPS (certfile/keyfile or self-signed)")
         if self.operator_token and self.operator_token == self.supervisor_token:
             raise ValueError("operator and supervisor tokens must differ")
         return self
+
+    @property
+    def tls_enabled(self) -> bool:
+        return self.certfile is not None or bool(self.tls_self_signed_host)
 
     def with_generated_tokens(self) -> tuple[Settings, bool]:
         """Fill in missing tokens; returns (settings, whether any were generated)."""

@@ -31,15 +31,16 @@ FLAGS = [
 
 
 @contextmanager
-def chromium() -> Iterator[Any]:
-    """A Playwright persistent context in headless Chromium with a fresh profile."""
+def chromium(extra_args: tuple[str, ...] = ()) -> Iterator[Any]:
+    """A Playwright persistent context in headless Chromium with a fresh profile;
+    ``extra_args`` go after FLAGS (e.g. ``--host-resolver-rules``)."""
     from playwright.sync_api import sync_playwright
 
     profile = tempfile.mkdtemp(prefix="rigconsole-chromium-")
     try:
         with sync_playwright() as pw:
             ctx = pw.chromium.launch_persistent_context(
-                profile, executable_path=CHROMIUM, headless=True, args=FLAGS
+                profile, executable_path=CHROMIUM, headless=True, args=[*FLAGS, *extra_args]
             )
             try:
                 yield ctx

@@ -26,16 +26,26 @@ def free_port() -> int:
 
 @contextlib.contextmanager
 def live_server(
-    settings: Settings, *, timeout_s: float = 180.0, log_file: Path | None = None
+    settings: Settings,
+    *,
+    timeout_s: float = 180.0,
+    log_file: Path | None = None,
+    tls: tuple[Path, Path] | None = None,
+    url_host: str = "127.0.0.1",
 ) -> Iterator[tuple[str, Any]]:
     """Run the console with uvicorn on 127.0.0.1 in a thread; yields (base_url, app).
 
-    ``settings.port`` 0 picks a free port. ``log_file``: also write uvicorn's access and
+    ``settings.port`` 0 picks a free port. ``tls`` (certfile, keyfile): serve HTTPS; the URL
+    then starts ``https://``. ``url_host``: the host name in the yielded URL (a browser that maps
+    it to 127.0.0.1 reaches a "remote" origin). ``log_file``: also write uvicorn's access and
     server logs and the console's own log, at INFO, to this file (tests read it)."""
     port = settings.port or free_port()
     app = create_app(settings.model_copy(update={"port": port}))
     level = "info" if log_file is not None else "warning"
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level=level))
+    ssl = {"ssl_certfile": str(tls[0]), "ssl_keyfile": str(tls[1])} if tls else {}
+    server = uvicorn.Server(
+        uvicorn.Config(app, host="127.0.0.1", port=port, log_level=level, **ssl)  # type: ignore[arg-type]
+    )
     with _logging_to(log_file):
         thread = threading.Thread(target=server.run, name="live-console", daemon=True)
         thread.start()
@@ -45,7 +55,7 @@ def live_server(
                 raise RuntimeError("console server did not start")
             time.sleep(0.05)
         try:
-            yield f"http://127.0.0.1:{port}", app
+            yield f"{'https' if tls else 'http'}://{url_host}:{port}", app
         finally:
             server.should_exit = True
             thread.join(timeout=15)
