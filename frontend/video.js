@@ -165,7 +165,10 @@ function toolbar(container, handle, xrAvailable) {
 export async function startVideo({ container, onStats, view = "sbs", preset = null } = {}) {
   const info = await fetch("/api/video").then((r) => (r.ok ? r.json() : null));
   if (!info) throw new Error("video is not available");
-  const pc = new RTCPeerConnection({ iceServers: info.ice_servers || [] });
+  // TURN credentials are minted for this page and lapse by themselves (video/turn.py);
+  // "relay" keeps the media on the relay (video.ice_transport_policy)
+  const pc = new RTCPeerConnection({ iceServers: info.ice_servers || [],
+    iceTransportPolicy: info.ice_transport_policy === "relay" ? "relay" : "all" });
   const videos = [0, 1].map((eye) => {
     const v = document.createElement("video");
     v.muted = true; v.autoplay = true; v.playsInline = true; v.dataset.eye = eye ? "right" : "left";

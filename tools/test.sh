@@ -10,6 +10,12 @@ if [ ! -x /usr/bin/chromium ]; then
   export DEBIAN_FRONTEND=noninteractive
   apt-get update -q && apt-get install -y -q chromium
 fi
+# the relay tests (tests/browser/test_relay_video.py, bench video's relay case) run a real
+# coturn on 127.0.0.1
+if [ ! -x /usr/bin/turnserver ]; then
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -q && apt-get install -y -q coturn
+fi
 echo "== ruff"
 ruff check backend tests
 ruff format --check backend tests

@@ -54,6 +54,9 @@ def effective_config(settings: Settings) -> ConsoleConfig:
         updates["sim"] = cfg.sim.model_copy(update={"time_scale": settings.time_scale})
     if settings.db_path is not None:
         updates["storage"] = cfg.storage.model_copy(update={"db_path": settings.db_path})
+    if settings.turn_secret:  # RIGCONSOLE_TURN_SECRET: TURN credentials (video/turn.py)
+        turn = cfg.video.turn.model_copy(update={"secret": settings.turn_secret})
+        updates["video"] = cfg.video.model_copy(update={"turn": turn})
     return cfg.model_copy(update=updates) if updates else cfg
 
 

@@ -358,6 +358,25 @@ class IceServer(_Frozen):
     credential: str = ""
 
 
+class TurnConfig(_Frozen):
+    """A TURN relay with coturn's ``use-auth-secret`` (TURN REST) scheme: the console mints
+    short-lived credentials from the shared secret for each viewer and for itself, so no
+    long-lived TURN password reaches a page. The secret: ``secret`` here (a file only the
+    server reads) or RIGCONSOLE_TURN_SECRET."""
+
+    urls: list[str] = []  # e.g. ["turn:turn.example.org:3478?transport=udp"]
+    secret: str = ""
+    credential_ttl_s: Annotated[float, Field(ge=60, le=86400)] = 3600.0
+    username_label: Annotated[str, Field(min_length=1, max_length=64)] = "rigconsole"
+
+    @model_validator(mode="after")
+    def _urls_are_turn(self) -> TurnConfig:
+        for url in self.urls:
+            if not url.startswith(("turn:", "turns:")):
+                raise ValueError(f"turn.urls takes turn: or turns: URLs, not {url!r}")
+        return self
+
+
 class VideoConfig(_Frozen):
     """Stereo video over WebRTC (video/). See config/video.toml for why each value."""
 
@@ -379,6 +398,10 @@ class VideoConfig(_Frozen):
     # frames a slow viewer may fall behind before it skips to the next keyframe
     viewer_queue_frames: Annotated[int, Field(ge=2, le=120)] = 10
     ice_servers: list[IceServer] = []
+    # TURN with credentials minted per viewer (video/turn.py)
+    turn: TurnConfig = TurnConfig()
+    # "relay": both ends (the page and aiortc) use only relayed candidates (through TURN)
+    ice_transport_policy: Literal["all", "relay"] = "all"
     # aioice never offers 127.0.0.1; a browser on the console's own machine needs it
     offer_loopback_candidate: bool = True
     # simulated cameras: the world is ray cast at this width and scaled up, at most this often
@@ -393,6 +416,11 @@ class VideoConfig(_Frozen):
         missing = set(VIDEO_PRESETS) - set(self.bitrate_bps)
         if missing:
             raise ValueError(f"bitrate_bps needs every preset; missing {sorted(missing)}")
+        has_turn = self.turn.urls or any(
+            u.startswith(("turn:", "turns:")) for s in self.ice_servers for u in s.urls
+        )
+        if self.ice_transport_policy == "relay" and not has_turn:
+            raise ValueError("ice_transport_policy 'relay' needs a TURN server (video.turn)")
         return self
 
 

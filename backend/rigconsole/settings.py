@@ -46,6 +46,8 @@ class Settings(BaseSettings):
     # X-Forwarded-For / -Proto are believed only from these addresses (a reverse proxy's);
     # empty: never (uvicorn's default would trust 127.0.0.1)
     trusted_proxies: list[str] = []
+    # the TURN shared secret (coturn static-auth-secret) for video.turn; kept out of files
+    turn_secret: str = ""
 
     @model_validator(mode="after")
     def _tokens(self) -> Settings:

@@ -4,7 +4,7 @@ routes have always returned; models allow extra fields so a richer source still 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -124,8 +124,18 @@ class ScanDeleted(BaseModel):
 
 
 # ---- video and the console page -------------------------------------------------------------
-class VideoInfo(VideoStats):
+class IceInfo(BaseModel):
     ice_servers: list[IceServer] = Field(description="STUN/TURN servers a page should use")
+    ice_transport_policy: Literal["all", "relay"] = Field(
+        description="'relay': use only relayed (TURN) candidates"
+    )
+    ice_expires_s: float | None = Field(
+        description="unix time the minted TURN credential lapses; null without TURN"
+    )
+
+
+class VideoInfo(VideoStats, IceInfo):
+    pass
 
 
 class PtuLimitsOut(BaseModel):

@@ -8,7 +8,9 @@ Design choices (measured in ``rigconsole bench video``):
   frame is one serial encode), and the page can show one eye without decoding both;
 * H.264 encoded once per eye and shared by every viewer (``video.fanout``): supervisors add
   packetization, not encoding, so the operator's stream and the servo loop never pay for them;
-* host candidates only, unless STUN/TURN servers are configured (``video.ice_servers``).
+* host candidates only, unless STUN/TURN servers are configured (``video.ice_servers``, and
+  ``video.turn`` with credentials minted per peer: video/turn.py); ``ice_transport_policy
+  = "relay"`` makes both ends use only relayed candidates.
 
 A peer is closed and forgotten when its connection fails or closes, or when it has not
 connected within ``CONNECT_TIMEOUT_S``; its tracks leave the pipeline, so nothing accumulates
@@ -25,7 +27,13 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from aiortc import RTCConfiguration, RTCIceServer, RTCPeerConnection, RTCSessionDescription
+from aiortc import (
+    RTCConfiguration,
+    RTCIceServer,
+    RTCIceTransportPolicy,
+    RTCPeerConnection,
+    RTCSessionDescription,
+)
 from aiortc.rtcrtpsender import RTCRtpSender
 
 from rigconsole.config import VIDEO_PRESETS, ConsoleConfig, VideoConfig
@@ -35,6 +43,7 @@ from rigconsole.video import patches
 from rigconsole.video.pipeline import StereoPipeline
 from rigconsole.video.sources import SimScene, build_stereo_camera
 from rigconsole.video.tracks import Viewer
+from rigconsole.video.turn import ice_servers
 
 log = logging.getLogger(__name__)
 CONNECT_TIMEOUT_S = 20.0
@@ -79,16 +88,7 @@ class VideoService:
         if preset is not None and role == "operator":
             self.set_preset(preset)
         loop = self.loop = asyncio.get_running_loop()
-        pc = RTCPeerConnection(
-            RTCConfiguration(
-                iceServers=[
-                    RTCIceServer(
-                        urls=s.urls, username=s.username or None, credential=s.credential or None
-                    )
-                    for s in self.cfg.ice_servers
-                ]
-            )
-        )
+        pc = RTCPeerConnection(self.rtc_configuration())
         viewer = Viewer(self.pipeline, loop)
         try:
             senders = [pc.addTrack(track) for track in viewer.tracks]
@@ -104,6 +104,18 @@ class VideoService:
         log.info("video peer %d (%s) answered", peer.id, role)
         local = pc.localDescription
         return {"sdp": local.sdp, "type": local.type, "id": peer.id, "preset": self.preset}
+
+    def rtc_configuration(self) -> RTCConfiguration:
+        """aiortc's side: the configured servers and its own freshly minted TURN credential."""
+        servers = [
+            RTCIceServer(
+                urls=s["urls"], username=s["username"] or None, credential=s["credential"] or None
+            )
+            for s in ice_servers(self.cfg, time.time(), "console")
+        ]
+        relay = self.cfg.ice_transport_policy == "relay"
+        policy = RTCIceTransportPolicy.RELAY if relay else RTCIceTransportPolicy.ALL
+        return RTCConfiguration(iceServers=servers, iceTransportPolicy=policy)
 
     def _prefer_codec(self, pc: RTCPeerConnection, senders: list[RTCRtpSender]) -> None:
         mime = "video/h264" if self.cfg.codec == "h264" else "video/vp8"

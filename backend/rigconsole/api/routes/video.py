@@ -3,6 +3,7 @@ is ``frontend/video.js`` (served under ``/static/``)."""
 
 from __future__ import annotations
 
+import time
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Request
@@ -10,12 +11,13 @@ from pydantic import BaseModel, Field
 
 from rigconsole.api.deps import OperatorDep, ReaderDep
 from rigconsole.api.openapi import errors
-from rigconsole.api.responses import VideoInfo
+from rigconsole.api.responses import IceInfo, VideoInfo
 from rigconsole.api.schemas import StrictBody
 from rigconsole.api.state_schema import VideoStats
 from rigconsole.config import VideoPreset
 from rigconsole.errors import Conflict
 from rigconsole.video.service import VideoService
+from rigconsole.video.turn import expires_s, ice_servers
 
 router = APIRouter(tags=["video"])
 
@@ -63,13 +65,28 @@ async def offer(body: OfferRequest, request: Request, role: ReaderDep) -> dict[s
     return await _video(request).answer(body.sdp, role.value, body.preset)
 
 
+def _ice(video: VideoService, who: str) -> dict[str, Any]:
+    now = time.time()
+    return {
+        "ice_servers": ice_servers(video.cfg, now, who),
+        "ice_transport_policy": video.cfg.ice_transport_policy,
+        "ice_expires_s": expires_s(video.cfg, now),
+    }
+
+
 @router.get("/video", response_model=VideoInfo, responses=errors(409))
-def get_video(request: Request, _role: ReaderDep) -> dict[str, Any]:
+def get_video(request: Request, role: ReaderDep) -> dict[str, Any]:
     """The stream's live figures (as in ``/api/state``'s ``video``) and the ICE servers a
-    page should use (``video.ice_servers``; empty: host candidates only)."""
+    page should use: ``video.ice_servers`` plus, with ``video.turn``, a TURN credential minted
+    for this page that lapses at ``ice_expires_s`` (no long-lived TURN password here)."""
     video = _video(request)
-    servers = [s.model_dump() for s in video.cfg.ice_servers]
-    return {**video.stats(), "ice_servers": servers}
+    return {**video.stats(), **_ice(video, role.value)}
+
+
+@router.get("/video/ice", response_model=IceInfo, responses=errors(409))
+def get_ice(request: Request, role: ReaderDep) -> dict[str, Any]:
+    """Fresh ICE servers and TURN credential (for a page that renegotiates later)."""
+    return _ice(_video(request), role.value)
 
 
 @router.put("/video/preset", response_model=VideoStats, responses=errors(409))
