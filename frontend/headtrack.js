@@ -1,10 +1,15 @@
 // Head tracking -> PTU target: the WebXR viewer pose in a headset, DeviceOrientation on a phone
 // or tablet. "Reset heading" takes the current head yaw as looking along the arm. The target is
 // clamped to the PTU limits; the caller rate-limits and the server applies a deadband too.
+// In a headset there is ONE WebXR session (frontend/xr.js, started by the video): it shows the
+// stereo video and feeds the pose here; ending it stops head tracking.
 const wrap = (a) => Math.atan2(Math.sin(a), Math.cos(a));
 
 export class HeadTracker {
-  constructor() {
+  // startXrSession({onPose, onResetHeading, onEnd}) -> Promise<XRSession> (the video's)
+  constructor({ startXrSession = null, onResetHeading = null } = {}) {
+    this.startXrSession = startXrSession;
+    this.onResetHeading = onResetHeading;
     this.on = false;
     this.yaw = null;   // raw head yaw / pitch (rad)
     this.pitch = null;
@@ -27,8 +32,11 @@ export class HeadTracker {
   async start() {
     const kind = await this.available();
     if (kind === null) throw new Error("no head orientation here: hold RB and use the right stick");
-    if (kind === "webxr") await this.startXr();
-    else {
+    if (kind === "webxr") {
+      this.source = kind; this.on = true; this.needsReset = true; // poses arrive from the first frame
+      try { await this.startXr(); } catch (e) { this.on = false; this.source = null; throw e; }
+      return;
+    } else {
       if (typeof DeviceOrientationEvent.requestPermission === "function") await DeviceOrientationEvent.requestPermission();
       window.addEventListener("deviceorientation", this.onOrientation);
     }
@@ -38,24 +46,25 @@ export class HeadTracker {
   }
 
   async startXr() {
-    const session = await navigator.xr.requestSession("immersive-vr");
-    const space = await session.requestReferenceSpace("local");
+    if (!this.startXrSession) throw new Error("WebXR needs the video: it shows the cameras in the headset");
+    const session = await this.startXrSession({
+      onPose: (q) => this.feedXr(q),
+      onResetHeading: () => { this.reset(); this.onResetHeading?.(); },
+      onEnd: () => { if (this.xrSession === session) { this.xrSession = null; this.stop(); } },
+    });
     this.xrSession = session;
-    const frame = (t, xrFrame) => {
-      const pose = xrFrame.getViewerPose(space);
-      if (pose) {
-        const { x, y, z, w } = pose.transform.orientation; // WebXR: -z forward, +y up
-        this.yaw = Math.atan2(2 * (w * y + x * z), 1 - 2 * (x * x + y * y));
-        this.pitch = Math.asin(Math.max(-1, Math.min(1, 2 * (w * x - y * z))));
-      }
-      session.requestAnimationFrame(frame);
-    };
-    session.requestAnimationFrame(frame);
-    session.addEventListener("end", () => this.stop());
+  }
+
+  // the viewer's orientation quaternion (WebXR: -z forward, +y up) -> yaw, pitch
+  feedXr({ x, y, z, w }) {
+    if (!this.on || this.source !== "webxr") return;
+    this.yaw = Math.atan2(2 * (w * y + x * z), 1 - 2 * (x * x + y * y));
+    this.pitch = Math.asin(Math.max(-1, Math.min(1, 2 * (w * x - y * z))));
   }
 
   stop() {
     window.removeEventListener("deviceorientation", this.onOrientation);
+    this.source = null;
     if (this.xrSession) { const s = this.xrSession; this.xrSession = null; s.end().catch(() => {}); }
     this.on = false;
     this.yaw = this.pitch = null;

@@ -247,7 +247,9 @@ async function setupViz() {
 async function setupVideo() {
   try {
     const mod = await import("./video.js");
-    await mod.startVideo({ container: $("video-area"), onStats: (st) => { ui.video = st; } });
+    ui.videoHandle = await mod.startVideo({ container: $("video-area"), onStats: (st) => { ui.video = st; } });
+    // choosing the WebXR view starts the one session with head tracking
+    ui.videoHandle.requestXr = async () => { if (!head.on) await toggleHead(); };
   } catch (e) {
     const note = document.createElement("div");
     note.className = "placeholder";
@@ -287,7 +289,11 @@ async function main() {
   mapping = loadMapping(ui.cfg.gamepad);
   pad = new GamepadInput(mapping);
   keys = new KeyboardInput();
-  head = new HeadTracker();
+  // one WebXR session: the video's (stereo in the headset), which also feeds head tracking
+  head = new HeadTracker({
+    startXrSession: (hooks) => (ui.videoHandle ? ui.videoHandle.startXr(hooks) : Promise.reject(new Error("WebXR needs the video"))),
+    onResetHeading: () => { if (canCommand()) api("POST", "/api/ptu/reset-heading").then(() => log("PTU heading reset (controller)")).catch(() => {}); },
+  });
   plot = new ClearancePlot($("plot"));
   remap = renderRemap($("remap-body"), { mapping, siteDefault: ui.cfg.gamepad, rawInput: () => pad.poll(ui.mode).raw,
                                          onChange: (m) => { pad.mapping = m; } });
@@ -314,7 +320,7 @@ async function main() {
   const frame = () => { tick(); requestAnimationFrame(frame); };
   requestAnimationFrame(frame);
   setInterval(() => { if (!document.hidden && performance.now() - lastTick > 40) tick(); }, 16);
-  window.__console = { ui, teleop, get mapping() { return mapping; } };
+  window.__console = { ui, teleop, head, get mapping() { return mapping; } };
   setupVideo();
   setupViz();
 }

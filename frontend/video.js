@@ -90,54 +90,8 @@ function drawView(ctx, view, videos, tint) {
   ctx.globalCompositeOperation = "source-over";
 }
 
-// ---- WebXR: each eye's video on a quad filling that eye's view; the HUD blended on top ----
-async function startXR(videos, hud, onEnd) {
-  const session = await navigator.xr.requestSession("immersive-vr");
-  const canvas = document.createElement("canvas");
-  const gl = canvas.getContext("webgl", { xrCompatible: true });
-  await gl.makeXRCompatible?.();
-  session.updateRenderState({ baseLayer: new XRWebGLLayer(session, gl) });
-  const space = await session.requestReferenceSpace("local");
-  const vs = "attribute vec2 p; varying vec2 uv; void main(){ uv = vec2(p.x*0.5+0.5, 0.5-p.y*0.5); gl_Position = vec4(p,0.,1.); }";
-  const fs = "precision mediump float; varying vec2 uv; uniform sampler2D t; void main(){ gl_FragColor = texture2D(t, uv); }";
-  const prog = gl.createProgram();
-  for (const [type, src] of [[gl.VERTEX_SHADER, vs], [gl.FRAGMENT_SHADER, fs]]) {
-    const s = gl.createShader(type); gl.shaderSource(s, src); gl.compileShader(s); gl.attachShader(prog, s);
-  }
-  gl.linkProgram(prog); gl.useProgram(prog);
-  gl.bindBuffer(gl.ARRAY_BUFFER, gl.createBuffer());
-  gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([-1, -1, 1, -1, -1, 1, 1, 1]), gl.STATIC_DRAW);
-  const loc = gl.getAttribLocation(prog, "p");
-  gl.enableVertexAttribArray(loc); gl.vertexAttribPointer(loc, 2, gl.FLOAT, false, 0, 0);
-  const textures = [0, 1, 2].map(() => {
-    const t = gl.createTexture(); gl.bindTexture(gl.TEXTURE_2D, t);
-    for (const [k, v] of [[gl.TEXTURE_MIN_FILTER, gl.LINEAR], [gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE], [gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE]]) gl.texParameteri(gl.TEXTURE_2D, k, v);
-    return t;
-  });
-  gl.blendFunc(gl.SRC_ALPHA, gl.ONE_MINUS_SRC_ALPHA);
-  const upload = (i, source) => { gl.bindTexture(gl.TEXTURE_2D, textures[i]); gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA, gl.RGBA, gl.UNSIGNED_BYTE, source); };
-  const onFrame = (_, frame) => {
-    session.requestAnimationFrame(onFrame);
-    const pose = frame.getViewerPose(space);
-    if (!pose) return;
-    const layer = session.renderState.baseLayer;
-    gl.bindFramebuffer(gl.FRAMEBUFFER, layer.framebuffer);
-    videos.forEach((v, i) => v.videoWidth && upload(i, v));
-    if (hud && hud.width) upload(2, hud);
-    for (const view of pose.views) {
-      const vp = layer.getViewport(view);
-      gl.viewport(vp.x, vp.y, vp.width, vp.height);
-      gl.disable(gl.BLEND);
-      gl.bindTexture(gl.TEXTURE_2D, textures[view.eye === "right" ? 1 : 0]);
-      gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4);
-      if (hud && hud.width) { gl.enable(gl.BLEND); gl.bindTexture(gl.TEXTURE_2D, textures[2]); gl.drawArrays(gl.TRIANGLE_STRIP, 0, 4); }
-    }
-  };
-  session.requestAnimationFrame(onFrame);
-  session.addEventListener("end", onEnd);
-  return session;
-}
-
+// WebXR (frontend/xr.js): one immersive session shows each eye's image to that eye and
+// tracks the head; the console starts it through handle.requestXr (head tracking included).
 function toolbar(container, handle, xrAvailable) {
   const bar = document.createElement("div");
   bar.className = "video-toolbar";
@@ -223,11 +177,20 @@ export async function startVideo({ container, onStats, view = "sbs", preset = nu
   const handle = {
     view, preset: answer.preset, pc, videos, canvas,
     get peerId() { return peerId; },
+    get xrSession() { return xr; },
+    // the one WebXR session: {onPose, onResetHeading, onEnd} from head tracking
+    async startXr(hooks = {}) {
+      if (xr) return xr;
+      const { startXrSession } = await import("./xr.js");
+      xr = await startXrSession({ videos, hud: document.getElementById("hud"), ...hooks,
+        onEnd: () => { xr = null; ui.view.value = handle.view; hooks.onEnd?.(); } });
+      return xr;
+    },
+    // the console replaces this to start the session together with head tracking
+    requestXr: null,
     setView(v) {
       if (v === "xr") {
-        startXR(videos, document.getElementById("hud"), () => { xr = null; })
-          .then((s) => { xr = s; })
-          .catch((e) => console.warn("WebXR:", e));
+        (handle.requestXr ? handle.requestXr() : handle.startXr()).catch((e) => console.warn("WebXR:", e));
         return;
       }
       if (!VIEWS.includes(v)) throw new Error(`unknown view ${v}`);
