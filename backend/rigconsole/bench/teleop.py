@@ -101,17 +101,43 @@ def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else math.nan
 
 
-def _home(rig: Any) -> None:
-    """Initialize and home in-process (the REST routes do the same)."""
+class _Poller:
+    """The servo loop runs in the core process (core/): read its published snapshot ~1 kHz
+    and feed the stamps (adds at most ~1 ms to each figure)."""
+
+    def __init__(self, rig: Any, stamps: _Stamps) -> None:
+        self.rig, self.stamps, self.running = rig, stamps, True
+        self.thread = threading.Thread(target=self._run, name="bench-poll", daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        last_t = None
+        while self.running:
+            snap = self.rig.state().loop
+            if snap.t_s != last_t:
+                last_t = snap.t_s
+                self.stamps(snap)
+            time.sleep(0.001)
+
+    def stop(self) -> None:
+        self.running = False
+        self.thread.join(timeout=2)
+
+
+def _home(http: Any) -> None:
+    """Initialize and home over REST, as an operator would."""
     for step in ("initialize", "home"):
-        getattr(rig, step)("operator")
+        r = http.post(f"/api/robot/{step}")
+        if r.status_code != 202:
+            raise RuntimeError(f"{step}: {r.status_code} {r.text}")
         deadline = time.monotonic() + 60
-        while rig.operation is not None or rig.devices.arm.busy is not None:
+        while True:
+            robot = http.get("/api/state").json()["robot"]
+            if robot["busy"] is None and (step != "home" or robot["homed"]):
+                break
             if time.monotonic() > deadline:
                 raise RuntimeError(f"{step} did not finish")
             time.sleep(0.05)
-    if not rig.devices.arm.homed:
-        raise RuntimeError("the arm did not home")
 
 
 def _stop_trial(client: _Client, stamps: _Stamps, sign: float, *, release: bool) -> float:
@@ -143,14 +169,14 @@ def _settings() -> Settings:
     )
 
 
-def _prepare(rig: Any) -> None:
+def _prepare(rig: Any, http: Any) -> None:
     """Homed, full speed, and a scanned map far away (a wall 2 m off): the guard stays on,
     and with a map it allows full speed (without one it caps at no_map_speed_fraction)."""
-    _home(rig)
+    _home(http)
     ys, zs = np.meshgrid(np.linspace(-2, 2, 41), np.linspace(0, 1.5, 16))
     wall_m = np.column_stack([np.full(ys.size, 2.0), ys.ravel(), zs.ravel()])
-    rig.world.rebuild(wall_m, map_id="bench-far-wall")
-    rig.loop.set_speed_level(len(rig.cfg.servo.speed_levels) - 1)
+    rig.set_map(wall_m, map_id="bench-far-wall", wait=True)
+    http.put("/api/robot/speed", json={"level": len(rig.cfg.servo.speed_levels) - 1})
 
 
 def _latency(client: _Client, stamps: _Stamps, rig: Any, duration_s: float) -> dict[str, Any]:
@@ -159,7 +185,7 @@ def _latency(client: _Client, stamps: _Stamps, rig: Any, duration_s: float) -> d
     lat = [
         (stamps.first_tick_s[s] - client.sent_s[s]) * 1000 for s in seqs if s in stamps.first_tick_s
     ]
-    loop_stats = rig.loop.stats.summary()
+    loop_stats = _loop_stats(rig)
     return {
         "phase": "latency",
         "commands": len(seqs),
@@ -176,14 +202,28 @@ def _latency(client: _Client, stamps: _Stamps, rig: Any, duration_s: float) -> d
     }
 
 
+def _loop_stats(rig: Any) -> dict[str, float]:
+    from rigconsole.api.state import build_state
+
+    loop = build_state(rig).loop
+    return {
+        "period_ms_p50": loop.period_ms_p50 or math.nan,
+        "period_ms_p99": loop.period_ms_p99 or math.nan,
+    }
+
+
 def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
     settings = _settings()
     with live_server(settings) as (base_url, app):
         host = base_url.removeprefix("http://")
+        import httpx
+
         rig = app.state.rig
-        _prepare(rig)
+        auth = {"Authorization": f"Bearer {settings.operator_token}"}
+        http = httpx.Client(base_url=base_url, headers=auth, timeout=10)
+        _prepare(rig, http)
         stamps = _Stamps()
-        rig.loop.hooks.append(stamps)
+        poller = _Poller(rig, stamps)
         client = _Client(f"ws://{host}/ws/teleop?label=bench", settings.operator_token)
         try:
             row = _latency(client, stamps, rig, 3.0 if quick else 10.0)
@@ -195,7 +235,13 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
             yield {"phase": "release_stop", "release_stop_ms": releases}
         finally:
             client.close()
-            rig.loop.hooks.remove(stamps)
+            poller.stop()
+        from rigconsole.bench.impair import Impairment
+        from rigconsole.bench.teleop_impaired import impaired_case
+
+        time.sleep(0.5)  # the first connection's lease is released
+        imp = impaired_case(rig, host, settings.operator_token, Impairment(), quick=quick)
+        yield imp
         timeout_ms = float(rig.cfg.servo.command_timeout_s * 1000)
     p50 = row["latency_ms_p50"]
     yield {
@@ -210,5 +256,12 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
         "latency_p50_over_loop_period": p50 / row["loop_period_ms_p50"],
         "latency_p50_over_ws_rtt_p50": p50 / row["ws_rtt_ms_p50"],
         "stop_over_release_stop": _pct(stops, 50) / _pct(releases, 50),
+        # 150 ms RTT, 30 ms jitter, 2 % loss (bench/impair.py); stop from the last received
+        "impaired.latency_ms_p50": imp["latency_ms_p50"],
+        "impaired.latency_ms_p99": imp["latency_ms_p99"],
+        "impaired.stop_ms": _pct(imp["stop_ms_after_last_received"], 50),
+        "impaired.stop_ms_max": max(imp["stop_ms_after_last_received"]),
+        "impaired.applied_out_of_order": imp["applied_out_of_order"],
+        "impaired.stop_within_250ms": max(imp["stop_ms_after_last_received"]) <= 250.0,
         "quick": quick,
     }
