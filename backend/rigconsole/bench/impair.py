@@ -154,6 +154,7 @@ class UdpImpairProxy:
         self.rng = random.Random(impairment.seed)
         self.forwarded = self.dropped = 0
         self._clients: dict[tuple[str, int], _UdpSide] = {}
+        self._tasks: set[asyncio.Future[None]] = set()
         self._lt = _LoopThread("impair-udp")
         self._front: _UdpSide = self._lt.call(self._open(self._from_client, ("127.0.0.1", 0)))
         assert self._front.transport is not None
@@ -171,12 +172,19 @@ class UdpImpairProxy:
         self.forwarded += 1
         delay_s = self.imp.draw_ms(self.rng) / 1000
         loop = asyncio.get_running_loop()
-        loop.call_later(delay_s, lambda: side.transport and side.transport.sendto(data, addr))
+        loop.call_later(delay_s, self._send_now, side, data, addr)
+
+    @staticmethod
+    def _send_now(side: _UdpSide, data: bytes, addr: tuple[str, int]) -> None:
+        if side.transport is not None and not side.transport.is_closing():
+            side.transport.sendto(data, addr)
 
     def _from_client(self, data: bytes, addr: tuple[str, int]) -> None:
         side = self._clients.get(addr)
         if side is None:
-            asyncio.ensure_future(self._new_client(addr, data))
+            task = asyncio.ensure_future(self._new_client(addr, data))
+            self._tasks.add(task)
+            task.add_done_callback(self._tasks.discard)
             return
         self._later(side, data, self.upstream)
 

@@ -7,6 +7,7 @@ stop time after the link goes quiet, measured from the last command the server *
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from typing import Any
@@ -18,7 +19,7 @@ from rigconsole.bench.teleop import _Client, _pct, _Poller, _Stamps, _stream
 def applied_out_of_order(stamps: _Stamps) -> int:
     """How many times the loop applied a command older than one it had applied already."""
     seqs = list(stamps.first_tick_s)  # in the order the ticks first saw them
-    return sum(1 for a, b in zip(seqs, seqs[1:], strict=False) if b < a)
+    return sum(1 for a, b in itertools.pairwise(seqs) if b < a)
 
 
 def _stop_after_received(
