@@ -99,12 +99,16 @@ export function drawHud(canvas, m) {
     [m.deadman ? "ENABLE held" : "enable released", m.deadman ? COLORS.ok : COLORS.dim],
   ]);
   // top right: link, lease, fps
-  const link = m.connected ? `LINK ok · RTT ${m.rttMs === null ? "—" : m.rttMs.toFixed(1)} ms` : "LINK DOWN";
+  const lk = m.link;
+  const degraded = m.connected && lk?.degraded;
+  const link = !m.connected ? "LINK DOWN"
+    : degraded ? `LINK DEGRADED · RTT ${lk.lastRttMs?.toFixed(0) ?? "—"} ms · loss ${lk.lossPct.toFixed(0)}% · state ${lk.stateAgeMs?.toFixed(0) ?? "—"} ms`
+      : `LINK ok · RTT ${m.rttMs === null ? "—" : m.rttMs.toFixed(1)} ms`;
   const lease = m.role === "supervisor" ? "SUPERVISOR read-only"
     : m.lease?.you_hold ? "CONTROL: you" : `READ-ONLY · ${m.lease?.holder ? "held by " + m.lease.holder : "free"}`;
   const fps = m.video?.fps ? `VIDEO ${m.video.fps.toFixed(0)} fps` : "VIDEO —";
   lines(ctx, W - 10, 10, [
-    [link, m.connected ? COLORS.ok : COLORS.bad],
+    [link, !m.connected ? COLORS.bad : degraded ? COLORS.warn : COLORS.ok],
     [lease, m.lease?.you_hold ? COLORS.ok : COLORS.warn],
     [fps, COLORS.fg],
   ], { align: "right" });

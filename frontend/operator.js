@@ -170,12 +170,24 @@ function stopEverything(why) {
 }
 
 // ---- rendering ---------------------------------------------------------------------------
+// a degraded link (WAN latency, loss, late state) is shown at once, on the HUD and the pill
+const DEGRADED = { rttMs: 100, lossPct: 0.5, stateAgeMs: 300 };
+
+function linkQuality() {
+  const f = teleop.linkFigures();
+  const stateAgeMs = ui.lastStateAt ? performance.now() - ui.lastStateAt : null;
+  const degraded = ui.connected && ((f.lastRttMs ?? 0) > DEGRADED.rttMs || f.lossPct > DEGRADED.lossPct
+    || (stateAgeMs ?? 0) > DEGRADED.stateAgeMs);
+  return { ...f, stateAgeMs, degraded };
+}
+
 function render() {
   const s = ui.state;
+  ui.link = linkQuality();
   if (performance.now() > ui.noticeUntil) ui.notice = null;
   drawHud($("hud"), {
     state: s, mode: ui.mode, deadman: ui.deadman, connected: ui.connected && performance.now() - ui.lastStateAt < 1000,
-    lease: ui.lease, role: ui.role, rttMs: teleop.rttMs, video: ui.video, notice: ui.notice,
+    lease: ui.lease, role: ui.role, rttMs: teleop.rttMs, link: ui.link, video: ui.video, notice: ui.notice,
     head: { on: head.on, yaw: head.on && head.yaw !== null ? head.target(ui.cfg.ptu_limits_rad)[0] : null,
             pitch: head.on && head.pitch !== null ? head.target(ui.cfg.ptu_limits_rad)[1] : null },
     timeoutMs: ui.cfg.command_timeout_s * 1000,
@@ -184,7 +196,10 @@ function render() {
   const gp = ui.pad;
   $("pad").textContent = gp?.connected ? `gamepad: ${gp.id.slice(0, 28)} (${gp.mapping || "?"})` : "no gamepad (keyboard: hold Space)";
   $("pad").className = `pill ${gp?.connected ? "ok" : ""}`;
-  $("rtt").textContent = teleop.rttMs === null ? "RTT —" : `RTT ${teleop.rttMs.toFixed(1)} ms`;
+  const lk = ui.link;
+  $("rtt").textContent = lk.lastRttMs === null ? "RTT —"
+    : `RTT ${lk.lastRttMs.toFixed(0)} ms · loss ${lk.lossPct.toFixed(0)}% · state ${lk.stateAgeMs === null ? "—" : lk.stateAgeMs.toFixed(0) + " ms"} old${lk.degraded ? " · DEGRADED" : ""}`;
+  $("rtt").className = `pill ${lk.degraded ? "warn" : ""}`;
   const lease = ui.lease;
   $("lease").textContent = !lease ? "lease —" : lease.you_hold ? "control: you"
     : `control: ${lease.holder ?? "free"}${ui.role === "operator" ? " (read-only)" : ""}`;

@@ -13,6 +13,18 @@ export class Teleop {
     this.welcome = null;
     this.closedByPage = false;
     this.retryMs = 500;
+    this.pings = new Map(); // seq -> sent time, until its pong (or 1 s: counted lost)
+    this.pingLog = []; // [{t, lost}] over the last 10 s, for the loss figure
+  }
+
+  // the link as the operator should see it: the latest RTT, ping loss over 10 s
+  linkFigures(now = performance.now()) {
+    for (const [seq, t] of this.pings) {
+      if (now - t > 1000) { this.pings.delete(seq); this.pingLog.push({ t, lost: true }); }
+    }
+    while (this.pingLog.length && now - this.pingLog[0].t > 10000) this.pingLog.shift();
+    const lost = this.pingLog.filter((p) => p.lost).length;
+    return { lastRttMs: this.lastRttMs ?? null, lossPct: this.pingLog.length ? (100 * lost) / this.pingLog.length : 0 };
   }
 
   get open() { return this.ws !== null && this.ws.readyState === WebSocket.OPEN; }
@@ -28,7 +40,9 @@ export class Teleop {
       this.retryMs = 500;
       this.onStatus?.("open");
       clearInterval(this.pinger);
-      this.pinger = setInterval(() => this.send("ping", { rtt_ms: this.rttMs }), 500);
+      this.pinger = setInterval(() => {
+        if (this.send("ping", { rtt_ms: this.rttMs })) this.pings.set(this.seq, performance.now());
+      }, 500);
     };
     ws.onmessage = (ev) => this.dispatch(JSON.parse(ev.data));
     ws.onclose = (ev) => {
@@ -62,6 +76,7 @@ export class Teleop {
 
   notePong(msg) {
     const rtt = performance.now() - msg.t_client_ms;
+    if (this.pings.delete(msg.seq)) this.pingLog.push({ t: msg.t_client_ms, lost: false });
     this.rttSamples.push(rtt);
     if (this.rttSamples.length > 20) this.rttSamples.shift();
     const sorted = [...this.rttSamples].sort((a, b) => a - b);
