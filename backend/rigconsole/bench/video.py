@@ -51,12 +51,15 @@ def _cpu_s(pid: int) -> float:
 
 
 @contextlib.contextmanager
-def _console(tmp: Path, *, fanout: bool = True) -> Iterator[tuple[str, int]]:
+def _console(
+    tmp: Path, *, fanout: bool = True, extra_toml: str = "", extra_env: dict[str, str] | None = None
+) -> Iterator[tuple[str, int]]:
     port = free_port()
-    cfg = tmp / f"video-{fanout}.toml"
-    cfg.write_text(f"[video]\nfanout = {'true' if fanout else 'false'}\n")
+    cfg = tmp / f"video-{fanout}-{port}.toml"
+    cfg.write_text(f"[video]\nfanout = {'true' if fanout else 'false'}\n{extra_toml}")
     env = {
         **os.environ,
+        **(extra_env or {}),
         "RIGCONSOLE_OPERATOR_TOKEN": OPERATOR,
         "RIGCONSOLE_SUPERVISOR_TOKEN": SUPERVISOR,
         "RIGCONSOLE_DB_PATH": str(tmp / f"bench-{port}.db"),
@@ -75,7 +78,7 @@ def _console(tmp: Path, *, fanout: bool = True) -> Iterator[tuple[str, int]]:
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     url = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 180  # a loaded machine, a cold numba cache
         while True:
             with contextlib.suppress(httpx.HTTPError):
                 if httpx.get(f"{url}/api/video", headers=_auth(SUPERVISOR), timeout=2).is_success:
@@ -115,11 +118,14 @@ async def _loop_p99_ms(http: httpx.AsyncClient) -> float:
     return float(state["loop"]["period_ms_p99"])
 
 
-async def _measure(url: str, pid: int, viewers: int, seconds: float) -> dict[str, Any]:
-    """Watch with ``viewers`` receivers (the first one the operator) for ``seconds``."""
+async def _measure(
+    url: str, pid: int, viewers: int, seconds: float, rtc_config: Any = None
+) -> dict[str, Any]:
+    """Watch with ``viewers`` receivers (the first one the operator) for ``seconds``;
+    ``rtc_config``: the operator receiver's aiortc RTCConfiguration (TURN, relay-only)."""
     # the operator's receiver decodes and reads every stamp; the supervisors' only receive
     # (their browsers would decode on their own machines, not on the console's two cores)
-    rxs = [StereoReceiver(url, OPERATOR)]
+    rxs = [StereoReceiver(url, OPERATOR, rtc_config=rtc_config)]
     rxs += [StereoReceiver(url, SUPERVISOR, decode=False) for _ in range(viewers - 1)]
     stop = asyncio.Event()
     sweep = asyncio.ensure_future(_sweep_ptu(url, stop))
@@ -276,6 +282,16 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
         summary["cpu_per_pair_ratio_4_viewers_vs_1"] = fan["cpu_per_pair_ratio_4_vs_1"]
         summary["servo_tick_p99_ms_4_viewers"] = fan["four"]["servo_tick_p99_ms"]
         summary["fps_min_4_viewers"] = fan["four"]["fps_min"]
+        from rigconsole.bench.video_relay import relay_cases
+
+        for row in relay_cases(tmp, seconds):
+            yield row
+            summary.update(row.get("summary", {}))
+        direct = summary.get("800x600", {}).get("fps_mean")
+        if direct and "relay.fps_mean" in summary:  # same run, same machine load
+            for case in ("relay", "impaired"):
+                ratio = summary[f"{case}.fps_mean"] / direct
+                summary[f"{case}.fps_ratio_vs_direct"] = round(ratio, 3)
         if not quick:
             per = _viewers_ratio(tmp, False, viewer_seconds)
             yield {"case": "viewers", **per}

@@ -63,9 +63,11 @@ class StereoReceiver:
     frames: list[Received] = field(default_factory=list)
     undecoded: int = 0
     peer_id: int | None = None
+    # an aiortc RTCConfiguration (TURN, relay-only) or None: host candidates
+    rtc_config: Any = None
 
     def __post_init__(self) -> None:
-        self.pc = RTCPeerConnection()
+        self.pc = RTCPeerConnection(self.rtc_config)
         self.sinks: list[_CountingSink] = []
         self._tasks: list[asyncio.Task[None]] = []
 
