@@ -9,6 +9,7 @@ import { HeadTracker } from "./headtrack.js";
 import { renderRemap } from "./remap.js";
 import { ensureSession, logout, showLoginBox, stillLoggedIn } from "./session.js";
 import { setupRecorder } from "./recorder.js";
+import { showContextBanner } from "./context.js";
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
@@ -170,12 +171,24 @@ function stopEverything(why) {
 }
 
 // ---- rendering ---------------------------------------------------------------------------
+// a degraded link (WAN latency, loss, late state) is shown at once, on the HUD and the pill
+const DEGRADED = { rttMs: 100, lossPct: 0.5, stateAgeMs: 300 };
+
+function linkQuality() {
+  const f = teleop.linkFigures();
+  const stateAgeMs = ui.lastStateAt ? performance.now() - ui.lastStateAt : null;
+  const degraded = ui.connected && ((f.lastRttMs ?? 0) > DEGRADED.rttMs || f.lossPct > DEGRADED.lossPct
+    || (stateAgeMs ?? 0) > DEGRADED.stateAgeMs);
+  return { ...f, stateAgeMs, degraded };
+}
+
 function render() {
   const s = ui.state;
+  ui.link = linkQuality();
   if (performance.now() > ui.noticeUntil) ui.notice = null;
   drawHud($("hud"), {
     state: s, mode: ui.mode, deadman: ui.deadman, connected: ui.connected && performance.now() - ui.lastStateAt < 1000,
-    lease: ui.lease, role: ui.role, rttMs: teleop.rttMs, video: ui.video, notice: ui.notice,
+    lease: ui.lease, role: ui.role, rttMs: teleop.rttMs, link: ui.link, video: ui.video, notice: ui.notice,
     head: { on: head.on, yaw: head.on && head.yaw !== null ? head.target(ui.cfg.ptu_limits_rad)[0] : null,
             pitch: head.on && head.pitch !== null ? head.target(ui.cfg.ptu_limits_rad)[1] : null },
     timeoutMs: ui.cfg.command_timeout_s * 1000,
@@ -184,7 +197,10 @@ function render() {
   const gp = ui.pad;
   $("pad").textContent = gp?.connected ? `gamepad: ${gp.id.slice(0, 28)} (${gp.mapping || "?"})` : "no gamepad (keyboard: hold Space)";
   $("pad").className = `pill ${gp?.connected ? "ok" : ""}`;
-  $("rtt").textContent = teleop.rttMs === null ? "RTT —" : `RTT ${teleop.rttMs.toFixed(1)} ms`;
+  const lk = ui.link;
+  $("rtt").textContent = lk.lastRttMs === null ? "RTT —"
+    : `RTT ${lk.lastRttMs.toFixed(0)} ms · loss ${lk.lossPct.toFixed(0)}% · state ${lk.stateAgeMs === null ? "—" : lk.stateAgeMs.toFixed(0) + " ms"} old${lk.degraded ? " · DEGRADED" : ""}`;
+  $("rtt").className = `pill ${lk.degraded ? "warn" : ""}`;
   const lease = ui.lease;
   $("lease").textContent = !lease ? "lease —" : lease.you_hold ? "control: you"
     : `control: ${lease.holder ?? "free"}${ui.role === "operator" ? " (read-only)" : ""}`;
@@ -247,7 +263,9 @@ async function setupViz() {
 async function setupVideo() {
   try {
     const mod = await import("./video.js");
-    await mod.startVideo({ container: $("video-area"), onStats: (st) => { ui.video = st; } });
+    ui.videoHandle = await mod.startVideo({ container: $("video-area"), onStats: (st) => { ui.video = st; } });
+    // choosing the WebXR view starts the one session with head tracking
+    ui.videoHandle.requestXr = async () => { if (!head.on) await toggleHead(); };
   } catch (e) {
     const note = document.createElement("div");
     note.className = "placeholder";
@@ -271,6 +289,7 @@ function loggedOut(why) {
 }
 
 async function main() {
+  showContextBanner($("insecure")); // before the login: the page says why there is no gamepad
   const { session, params: hash, error } = await ensureSession();
   if (!session) { showLogin(error); return; }
   if (hash.get("view") === "3d") { location.replace("/viz/"); return; } // the printed 3D view URL
@@ -286,7 +305,11 @@ async function main() {
   mapping = loadMapping(ui.cfg.gamepad);
   pad = new GamepadInput(mapping);
   keys = new KeyboardInput();
-  head = new HeadTracker();
+  // one WebXR session: the video's (stereo in the headset), which also feeds head tracking
+  head = new HeadTracker({
+    startXrSession: (hooks) => (ui.videoHandle ? ui.videoHandle.startXr(hooks) : Promise.reject(new Error("WebXR needs the video"))),
+    onResetHeading: () => { if (canCommand()) api("POST", "/api/ptu/reset-heading").then(() => log("PTU heading reset (controller)")).catch(() => {}); },
+  });
   plot = new ClearancePlot($("plot"));
   remap = renderRemap($("remap-body"), { mapping, siteDefault: ui.cfg.gamepad, rawInput: () => pad.poll(ui.mode).raw,
                                          onChange: (m) => { pad.mapping = m; } });
@@ -313,7 +336,7 @@ async function main() {
   const frame = () => { tick(); requestAnimationFrame(frame); };
   requestAnimationFrame(frame);
   setInterval(() => { if (!document.hidden && performance.now() - lastTick > 40) tick(); }, 16);
-  window.__console = { ui, teleop, get mapping() { return mapping; } };
+  window.__console = { ui, teleop, head, get mapping() { return mapping; } };
   setupVideo();
   setupViz();
   setupRecorder(api, log, isOperator());
