@@ -16,6 +16,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from rigconsole.limits_config import LimitsConfig
+from rigconsole.mapping_config import MappingConfig
 from rigconsole.operator_config import GamepadConfig, SessionConfig, TeleopConfig
 from rigconsole.scan_params import ScanConfig
 
@@ -430,6 +431,7 @@ class ConsoleConfig(_Frozen):
     gamepad: GamepadConfig  # config/gamepad.toml
     sessions: SessionConfig = SessionConfig()  # config/sessions.toml
     limits: LimitsConfig = LimitsConfig()  # config/limits.toml
+    mapping: MappingConfig = MappingConfig()  # the live map (mapping_config.py)
 
     @model_validator(mode="after")
     def _guard_off_only_in_simulation(self) -> ConsoleConfig:

@@ -37,13 +37,21 @@ def range_uncertainty_m(
     """(N, 3) points read from a sensor at ``origin_base_m`` -> (N,) k sigma + the beam term."""
     pts = np.asarray(points_base_m, dtype=np.float64).reshape(-1, 3)
     rho = np.linalg.norm(pts - np.asarray(origin_base_m, dtype=np.float64), axis=1)
+    sigma_m = distance_sigma_m(rho, calibration, cfg.range_noise_v)
+    out: F64 = cfg.range_sigmas * sigma_m + rho * math.tan(cfg.beam_half_angle_rad)
+    return out
+
+
+def distance_sigma_m(rho_m: F64, calibration: Calibration, noise_v: float) -> F64:
+    """(N,) ranges -> (N,) the 1-sigma distance error there: the output noise over the
+    calibration curve's slope |dV/dd| (taken no flatter than 0.05 V/m past the curve's end)."""
+    rho = np.asarray(rho_m, dtype=np.float64)
     h = _SLOPE_STEP_M
     lo = np.maximum(rho - h, calibration.min_range_m)
     hi = np.maximum(np.minimum(rho + h, calibration.max_range_m), lo + 1e-6)
     dv = np.abs(calibration.voltages_v(hi) - calibration.voltages_v(lo))
     slope = np.maximum(dv / (hi - lo), _MIN_SLOPE_V_PER_M)
-    sigma_m = cfg.range_noise_v / slope
-    out: F64 = cfg.range_sigmas * sigma_m + rho * math.tan(cfg.beam_half_angle_rad)
+    out: F64 = noise_v / slope
     return out
 
 
