@@ -13,8 +13,8 @@ passing beside a surface leaves it alone.
   beam, nearer than the reading minus the slack) and how many confirm it (in the beam, within
   the slack of an echo's distance).
 
-Both walk each ray's axis in half-cell steps and visit only the cells a ball around each step
-covers (the cone's radius there plus a cell), stamping what they tested with the ray's index so
+Both walk each ray's axis in one-cell steps and visit only the cells a ball around each step
+covers (the cone's radius there plus 0.6 cells), stamping what they tested with the ray's index so
 nothing is counted twice.
 """
 
@@ -33,6 +33,9 @@ I64 = NDArray[np.int64]
 Bools = NDArray[np.bool_]
 
 _jit: Any = numba.njit(cache=True, nogil=True, error_model="numpy")
+# the walk samples the axis every cell; every place in the beam lies within half a cell (along
+# the axis) of a sample, so a ball of the beam's radius there plus 0.6 cells holds it
+_BALL = 0.6
 
 
 def _span_py(c: float, rad: float, lo: float, voxel: float, n: int) -> tuple[int, int]:
@@ -62,7 +65,7 @@ def _carve_py(
     (N, 3): the echo's point. Counts into free_n / hit_n (flat voxel index x + nx (y + ny z))."""
     lo0, lo1, lo2, voxel, tan_a = geo[0], geo[1], geo[2], geo[3], geo[4]
     nx, ny, nz = dims[0], dims[1], dims[2]
-    step = 0.5 * voxel
+    step = voxel
     for r in range(origin.shape[0]):
         ox, oy, oz = origin[r, 0], origin[r, 1], origin[r, 2]
         ux, uy, uz = direction[r, 0], direction[r, 1], direction[r, 2]
@@ -70,7 +73,7 @@ def _carve_py(
             t = t_lo
             while t <= t_end[r] + step:
                 cx, cy, cz = ox + t * ux, oy + t * uy, oz + t * uz
-                rad = t * tan_a + voxel
+                rad = t * tan_a + _BALL * voxel
                 ax, bx = _span(cx, rad, lo0, voxel, nx)
                 ay, by = _span(cy, rad, lo1, voxel, ny)
                 az, bz = _span(cz, rad, lo2, voxel, nz)
@@ -201,7 +204,7 @@ def _evidence_py(
     """pts (M, 3) sorted by cell (CSR ``cstart`` over the dense grid); counts per point."""
     lo0, lo1, lo2, cell, tan_a = geo[0], geo[1], geo[2], geo[3], geo[4]
     nx, ny, nz = dims[0], dims[1], dims[2]
-    step = 0.5 * cell
+    step = cell
     for r in range(origin.shape[0]):
         if not (carves[r] or hit[r]):
             continue
@@ -211,7 +214,7 @@ def _evidence_py(
         t = t_lo
         while t <= far + step:
             cx, cy, cz = ox + t * ux, oy + t * uy, oz + t * uz
-            rad = t * tan_a + cell
+            rad = t * tan_a + _BALL * cell
             ax, bx = _span(cx, rad, lo0, cell, nx)
             ay, by = _span(cy, rad, lo1, cell, ny)
             az, bz = _span(cz, rad, lo2, cell, nz)

@@ -47,7 +47,9 @@ def distance_sigma_m(rho_m: F64, calibration: Calibration, noise_v: float) -> F6
     calibration curve's slope |dV/dd| (taken no flatter than 0.05 V/m past the curve's end)."""
     rho = np.asarray(rho_m, dtype=np.float64)
     h = _SLOPE_STEP_M
-    lo = np.maximum(rho - h, calibration.min_range_m)
+    # inside the curve: a point a little past its end (ranged from the PTU centre, not the
+    # sensor) takes the slope at the end
+    lo = np.clip(rho - h, calibration.min_range_m, calibration.max_range_m - h)
     hi = np.maximum(np.minimum(rho + h, calibration.max_range_m), lo + 1e-6)
     dv = np.abs(calibration.voltages_v(hi) - calibration.voltages_v(lo))
     slope = np.maximum(dv / (hi - lo), _MIN_SLOPE_V_PER_M)

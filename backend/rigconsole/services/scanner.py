@@ -41,9 +41,11 @@ from rigconsole.mapping.patterns import (
     run_local,
     run_main,
 )
+from rigconsole.mapping.scan_input import readings_to_array
 from rigconsole.mapping.sensors import Calibration
 from rigconsole.mapping.uncertainty import range_uncertainty_m
 from rigconsole.scan_params import LocalScanParams, MainScanParams
+from rigconsole.services.live_map import LiveMapFeed
 from rigconsole.storage.scans import ScanRecord, ScanStore
 
 if TYPE_CHECKING:
@@ -87,6 +89,7 @@ class ScanService:
         self._current: ActiveScan | None = None
         self._last: ActiveScan | None = None
         self.map_ids: list[int] = []
+        self.live = LiveMapFeed(self)
 
     # ---- state ---------------------------------------------------------------------------
     @property
@@ -180,6 +183,7 @@ class ScanService:
                 raise
             q = np.array(rig.snapshot().measured_q_rad, dtype=np.float64)
             T = pose_base_ptu(rig.kin, q, rig.cfg.arm.ptu_mount)
+            self.store.set_pose(scan_id, [float(v) for v in q])  # the pose that places it
             scan = ActiveScan(scan_id, kind, params, q, T)
             scan.setpoint_q_rad = np.array(held, dtype=np.float64)
             self._current = scan
@@ -282,6 +286,7 @@ class ScanService:
                 duration_s=duration_s,
                 message=message,
                 progress=1.0 if status == "complete" else scan.progress,
+                readings=readings_to_array(scan.log.arrays()),
             )
             scan.point_count = len(cloud)
         finally:
@@ -313,11 +318,25 @@ class ScanService:
             self.refresh_map()
 
     def refresh_map(self) -> dict[str, Any]:
-        """Hand the active map (union of the chosen scans) to the collision world."""
-        ids = [i for i in self.store.active_ids() if self.store.get(i) is not None]
-        points, inflation_m = self._map_with_uncertainty(ids)
+        """Hand the active map to the collision worlds: the live map (mapping.live: every
+        complete scan, or the chosen ones, oldest first, rays carving stale points away), or
+        the union of the chosen scans."""
+        if self.rig.cfg.mapping.live:
+            chosen = self.store.selection()
+            ids = (
+                chosen
+                if chosen is not None
+                else self.store.complete_ids(self.rig.cfg.mapping.max_scans)
+            )
+            ids = sorted(i for i in ids if self.store.get(i) is not None)
+            out = self.live.update(ids)
+            points, inflation_m = out.points_m, out.inflation_m
+            map_id = "live:" + ",".join(map(str, ids))
+        else:
+            ids = [i for i in self.store.active_ids() if self.store.get(i) is not None]
+            points, inflation_m = self._map_with_uncertainty(ids)
+            map_id = "scans:" + ",".join(map(str, ids))
         self.map_ids = ids
-        map_id = "scans:" + ",".join(map(str, ids))
         self.rig.set_map(points, map_id, inflation_m)
         return {
             "scan_ids": ids,
@@ -360,10 +379,16 @@ class ScanService:
         n = self.rig.world.current().n_points
         return {
             "scan_ids": list(self.map_ids),
-            "point_count": int(self.store.union(self.map_ids).shape[0]),
+            "point_count": self._map_point_count(),
             "default": self.store.selection() is None,
             "world_point_count": n,
         }
+
+    def _map_point_count(self) -> int:
+        live = self.live.current
+        if self.rig.cfg.mapping.live and live is not None and live.scan_ids == self.map_ids:
+            return int(np.count_nonzero(live.kept))
+        return int(self.store.union(self.map_ids).shape[0])
 
     def delete(self, scan_id: int) -> None:
         if self.active == scan_id:

@@ -97,6 +97,10 @@ def points_to_blob(points_m: F64) -> bytes:
     return np.ascontiguousarray(np.asarray(points_m).reshape(-1, 3), dtype="<f4").tobytes()
 
 
+def _readings_blob(readings: F64) -> bytes:
+    return np.ascontiguousarray(np.asarray(readings).reshape(-1, 6), dtype="<f8").tobytes()
+
+
 def blob_to_points(blob: bytes | None) -> F64:
     if not blob:
         return np.empty((0, 3))
@@ -111,6 +115,8 @@ class ScanStore:
         columns = {row[1] for row in db.query("PRAGMA table_info(scans)")}
         if "progress" not in columns:  # a database from before progress was stored
             db.execute("ALTER TABLE scans ADD COLUMN progress REAL NOT NULL DEFAULT 0")
+        if "readings" not in columns:  # the raw readings, for the live map's rays
+            db.execute("ALTER TABLE scans ADD COLUMN readings BLOB")
         # scans left "running" by a process that died: failed, and remembered for an event
         rows = db.query(
             "UPDATE scans SET status = 'failed', message = 'interrupted: the console stopped "
@@ -145,10 +151,13 @@ class ScanStore:
         duration_s: float | None,
         message: str = "",
         progress: float = 1.0,
+        readings: F64 | None = None,
     ) -> None:
+        """``readings`` (R, 6): time, pan, tilt, volts of both sensors, pass (float64), kept
+        exactly so the live map's rays can be rebuilt from the store."""
         self.db.execute(
             "UPDATE scans SET status = ?, ended_unix_s = ?, duration_s = ?, reading_count = ?, "
-            "point_count = ?, message = ?, points = ?, progress = ? WHERE id = ?",
+            "point_count = ?, message = ?, points = ?, progress = ?, readings = ? WHERE id = ?",
             (
                 status,
                 time.time(),
@@ -158,9 +167,30 @@ class ScanStore:
                 message,
                 points_to_blob(points_m),
                 progress,
+                None if readings is None else _readings_blob(readings),
                 scan_id,
             ),
         )
+
+    def set_pose(self, scan_id: int, q_rad: list[float]) -> None:
+        """The arm pose that places the scan's readings (the one measured once it was held)."""
+        self.db.execute("UPDATE scans SET q_rad = ? WHERE id = ?", (json.dumps(q_rad), scan_id))
+
+    def readings(self, scan_id: int) -> F64 | None:
+        """(R, 6) the scan's raw readings, or None (imports, scans from before they were kept)."""
+        rows = self.db.query("SELECT readings FROM scans WHERE id = ?", (scan_id,))
+        if not rows or rows[0][0] is None:
+            return None
+        return np.frombuffer(rows[0][0], dtype="<f8").reshape(-1, 6).copy()
+
+    def complete_ids(self, limit: int) -> list[int]:
+        """The newest ``limit`` complete scans (imports left out), oldest first."""
+        rows = self.db.query(
+            "SELECT id FROM scans WHERE status = 'complete' AND kind != 'import' "
+            "ORDER BY id DESC LIMIT ?",
+            (limit,),
+        )
+        return sorted(int(r[0]) for r in rows)
 
     def add_complete(
         self, kind: str, points_m: F64, parameters: dict[str, Any], role: str, message: str = ""
