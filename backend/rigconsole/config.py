@@ -306,6 +306,11 @@ class GuardConfig(_Frozen):
     override_timeout_s: Annotated[float, Field(gt=0, le=600)] = 30.0
     # exact clearance is computed out to this distance; beyond it "at least the horizon"
     horizon_m: Annotated[float, Field(gt=0, le=1.0)] = 0.15
+    # unknown space (the live map's never-observed voxels): "slow" caps the speed near it,
+    # from full speed at unknown_caution_m down to no_map_speed_fraction at it; "hold" also
+    # holds the arm at it, as with no map, unless the unmapped acknowledgement is held
+    unknown_policy: Literal["slow", "hold"] = "slow"
+    unknown_caution_m: Annotated[float, Field(gt=0, le=1.0)] = 0.10
     # disabling the guard is allowed only in simulation (refused otherwise)
     enabled: bool = True
 

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from rigconsole.clock import Clock, MonotonicClock, ScaledClock
-from rigconsole.collision import CapsuleModel, WorldHolder, WorldSettings
+from rigconsole.collision import CapsuleModel, UnknownSpace, WorldHolder, WorldSettings
 from rigconsole.collision.scene import StaticScene
 from rigconsole.config import ConsoleConfig
 from rigconsole.control.commands import Mode
@@ -138,17 +138,26 @@ class RigService:
         return SimScene(world, self.capsules, head_pose)
 
     def set_map(
-        self, points_m: F64, map_id: str, inflation_m: F64 | None = None, *, wait: bool = False
+        self,
+        points_m: F64,
+        map_id: str,
+        inflation_m: F64 | None = None,
+        *,
+        wait: bool = False,
+        unknown: UnknownSpace | None = None,
     ) -> None:
         """The active map to both copies: the core's (the guard's) and the web process's (the
         planner's and the 3D view's), each built off its control thread. ``wait``: return
-        once the web copy is built (tests, scripted scenarios)."""
+        once the web copy is built (tests, scripted scenarios). ``unknown``: the live map's
+        unknown space (the guard's distance-to-unknown field is built from it, off the loop)."""
         if wait:
-            self.world.rebuild(points_m, map_id=map_id, inflation_m=inflation_m)
+            self.world.rebuild(points_m, map_id=map_id, inflation_m=inflation_m, unknown=unknown)
         else:
-            self.world.rebuild_async(points_m, map_id=map_id, inflation_m=inflation_m)
+            self.world.rebuild_async(
+                points_m, map_id=map_id, inflation_m=inflation_m, unknown=unknown
+            )
         self.core.call("set_map", points_m=points_m, map_id=map_id, inflation_m=inflation_m,
-                       reply_timeout_s=30.0)  # fmt: skip
+                       unknown=unknown, reply_timeout_s=30.0)  # fmt: skip
 
     def ptu_port(self, source: str) -> CorePtu:
         return CorePtu(self.core, source)

@@ -116,6 +116,11 @@ class MapChoice(_Out):
 
 class MapState(MapChoice):
     world_point_count: int = Field(description="points in the collision world now")
+    live: dict[str, Any] | None = Field(
+        None,
+        description="the live map (mapping.live): points removed as stale, voxel counts "
+        "(free / occupied / unknown), memory in bytes",
+    )
 
 
 class ScanDeleted(BaseModel):

@@ -93,6 +93,12 @@ class GuardState(_Out):
     point_spacing_m: float | None = Field(
         None, description="the map's point spacing around the closest point (GET /api/guard), m"
     )
+    unknown_distance_m: float | None = Field(
+        None, description="the arm's distance to never-observed space (null: no live map), m"
+    )
+    unknown_speed_cap: float = Field(
+        1.0, description="the speed cap near unknown space (guard.unknown_policy), 0..1"
+    )
 
 
 class ScanProgress(_Out):

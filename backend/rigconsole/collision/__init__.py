@@ -15,6 +15,7 @@ from rigconsole.collision.clearance import ClearanceResult, VoxelGrid, clearance
 from rigconsole.collision.world import (
     DEFAULT_HORIZON_M,
     CollisionWorld,
+    UnknownSpace,
     WorldHolder,
     WorldSettings,
     build_grid,
@@ -26,6 +27,7 @@ __all__ = [
     "CapsuleModel",
     "ClearanceResult",
     "CollisionWorld",
+    "UnknownSpace",
     "VoxelGrid",
     "WorldHolder",
     "WorldSettings",

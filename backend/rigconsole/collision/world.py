@@ -14,7 +14,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +23,7 @@ from rigconsole.collision.clearance import Bools, ClearanceResult, VoxelGrid, cl
 from rigconsole.collision.gaps import sampling_gap_m
 from rigconsole.collision.grid_build import build_grid
 from rigconsole.collision.scene import StaticScene, combine_results
+from rigconsole.collision.unknown import UnknownField
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
@@ -30,6 +31,7 @@ log = logging.getLogger(__name__)
 __all__ = [
     "DEFAULT_HORIZON_M",
     "CollisionWorld",
+    "UnknownSpace",
     "WorldHolder",
     "WorldSettings",
     "build_grid",
@@ -58,6 +60,8 @@ class CollisionWorld:
     map_id: str
     version: int
     scene: StaticScene = StaticScene.EMPTY
+    # the live map's unknown space (collision/unknown.py); None: a map of points only
+    unknown: UnknownField | None = None
 
     @classmethod
     def build(
@@ -189,6 +193,7 @@ def warmup() -> float:
     world.clear_batch(p0[None], p1[None], radius, 0.01)
     StaticScene.warmup()
     sampling_gap_m(rng.uniform(-1, 1, (20, 3)), 0.5)
+    UnknownField.warmup()
     return time.perf_counter() - t0
 
 
@@ -259,12 +264,16 @@ class WorldHolder:
         map_id: str = "",
         settings: WorldSettings | None = None,
         inflation_m: F64 | None = None,
+        unknown: UnknownSpace | None = None,
     ) -> CollisionWorld:
         """Build now, on the caller's thread, and swap in the result. ``inflation_m`` (N,):
-        each point's local uncertainty (control/guard.py), zeros if None."""
+        each point's local uncertainty (control/guard.py), zeros if None; ``unknown``: the
+        live map's unknown voxels (their distance field is built here too)."""
         version = self._take_version()
         pts = _with_inflation(points_base_m, inflation_m)
-        world = self._builder(pts, settings or self.settings, map_id, version)
+        world = _with_unknown(
+            self._builder(pts, settings or self.settings, map_id, version), unknown
+        )
         self._swap(world)
         return world
 
@@ -275,6 +284,7 @@ class WorldHolder:
         map_id: str = "",
         settings: WorldSettings | None = None,
         inflation_m: F64 | None = None,
+        unknown: UnknownSpace | None = None,
     ) -> Future[CollisionWorld]:
         """Build on a background thread; the future resolves to the new world once swapped in."""
         version = self._take_version()
@@ -284,7 +294,7 @@ class WorldHolder:
 
         def run() -> None:
             try:
-                world = self._builder(points, use, map_id, version)
+                world = _with_unknown(self._builder(points, use, map_id, version), unknown)
             except Exception as exc:
                 log.exception("collision world build %d failed", version)
                 future.set_exception(exc)
@@ -320,3 +330,33 @@ def _with_inflation(points_m: F64, inflation_m: F64 | None) -> F64:
     if infl.shape != (len(pts),):
         raise ValueError("inflation_m must have one value per point")
     return np.column_stack([pts, infl])
+
+
+@dataclass(frozen=True)
+class UnknownSpace:
+    """The live map's unknown voxels as sent between processes: ``packed`` is
+    ``np.packbits`` of the (nx, ny, nz) mask (C order)."""
+
+    packed: NDArray[np.uint8]
+    dims: tuple[int, int, int]
+    lo_m: tuple[float, float, float]
+    voxel_m: float
+
+    @classmethod
+    def of(
+        cls, mask: NDArray[np.bool_], lo_m: tuple[float, float, float], voxel_m: float
+    ) -> UnknownSpace:
+        m = np.asarray(mask, dtype=bool)
+        return cls(np.packbits(m.ravel()), (m.shape[0], m.shape[1], m.shape[2]), lo_m, voxel_m)
+
+    def mask(self) -> NDArray[np.bool_]:
+        n = self.dims[0] * self.dims[1] * self.dims[2]
+        out: NDArray[np.bool_] = np.unpackbits(self.packed, count=n).astype(bool).reshape(self.dims)
+        return out
+
+    def field(self) -> UnknownField:
+        return UnknownField.from_mask(self.mask(), self.lo_m, self.voxel_m)
+
+
+def _with_unknown(world: CollisionWorld, unknown: UnknownSpace | None) -> CollisionWorld:
+    return world if unknown is None else replace(world, unknown=unknown.field())

@@ -69,6 +69,15 @@ known geometry) if
   slow_down), the whole path gains clearance (as "moving away" above).
 
 Anything else brakes and holds.
+
+Unknown space. With a live map (mapping/livemap.py) the world also carries the distance to
+never-observed space (collision/unknown.py: a field built off the loop, a lower bound of the
+true distance, looked up in the tick at the accepted setpoint). By ``unknown_policy``:
+"slow" (default) caps the speed like ``no_map_speed_fraction`` at unknown space, grading it
+linearly up to full speed at ``unknown_caution_m``; "hold" also holds the arm at unknown space
+(any step that does not gain distance from it brakes) unless the unmapped acknowledgement is
+held. The cap only ever lowers the speed: every check above still decides. A map of points
+only (an import, ``mapping.live = false``) has no unknown field and is guarded as before.
 """
 
 from __future__ import annotations
@@ -105,6 +114,7 @@ class _Memory:
     report: GuardReport | None = None
     stops: int = 0
     stop_ref_m: float | None = None  # clearance where the last stop happened, until left
+    unknown_m: float = 0.0  # the accepted setpoint's distance to unknown space (live map)
     listeners: list[GuardEvent] = field(default_factory=list)
 
 
@@ -196,6 +206,12 @@ class CollisionGuard:
         q_stop = nxt.q_rad + qd * (self.cfg.latency_s + t_stop / 2)
         ends = np.stack([q_now, nxt.q_rad, q_stop])
         p0, p1 = self.capsules.segments(ends)
+        world = self.world.current()
+        unknown_next = (
+            math.inf
+            if world.unknown is None
+            else world.unknown.capsule_distance_m(p0[1], p1[1], self._radius, self._mask)
+        )
         step_m = _max_travel(p0[0], p1[0], p0[1], p1[1])
         stop_m = _max_travel(p0[1], p1[1], p0[2], p1[2])
         res = self.cfg.sweep_resolution_m
@@ -211,7 +227,6 @@ class CollisionGuard:
             qs.append(nxt.q_rad + (q_stop - nxt.q_rad) * t2)
         samples = np.concatenate(qs)
         sp0, sp1 = self.capsules.segments(samples)
-        world = self.world.current()
         best = _Best()
         at_next = math.inf
         shift = self.cfg.base_margin_m - self.cfg.self_margin_m
@@ -264,6 +279,7 @@ class CollisionGuard:
             stop_m,
             len(samples),
             best.u if best.obstacle == "point" else 0.0,
+            unknown_next,
         )
 
     def required_m(self, override: bool) -> float:
@@ -293,6 +309,8 @@ class CollisionGuard:
         cap = 1.0
         if no_map:
             cap = self.cfg.no_map_speed_fraction
+        elif world.unknown is not None:
+            cap = self.unknown_cap(self._mem.unknown_m)
         if override:
             cap = min(cap, self.cfg.override_speed_fraction)
         if cap < 1.0:
@@ -300,6 +318,8 @@ class CollisionGuard:
         check = self.check_path(state.q_rad, proposal, p)
         if no_map and not (unmapped or on_line):
             return self._unmapped_only(state, proposal, check, override, p)
+        if self._held_at_unknown(world, unmapped, state, proposal, check):
+            return self._brake(state, check, self.required_m(override), p, at_unknown=True)
         c_now = self._mem.clearance_m
         stop_ref = self._mem.stop_ref_m
         # after a stop, closing in on the stop's clearance needs a little extra room (no
@@ -333,6 +353,29 @@ class CollisionGuard:
                 status = GuardStatus.OVERRIDE if override else GuardStatus.SLOWING
                 return self._accept(slowed, check_s, req_s, status, s, "near an obstacle")
         return self._brake(state, check, req, p)
+
+    def unknown_cap(self, distance_m: float) -> float:
+        """The speed cap near unknown space: 1 from ``unknown_caution_m`` on, falling
+        linearly to ``no_map_speed_fraction`` at it (and inside it)."""
+        f = self.cfg.no_map_speed_fraction
+        x = min(max(distance_m / self.cfg.unknown_caution_m, 0.0), 1.0)
+        return f + (1.0 - f) * x
+
+    def _held_at_unknown(
+        self,
+        world: CollisionWorld,
+        unmapped: bool,
+        state: ServoState,
+        proposal: ServoState,
+        check: PathCheck,
+    ) -> bool:
+        """Policy "hold": at unknown space (distance <= 0) a step must leave it (gain
+        distance to it) unless the operator holds the unmapped acknowledgement."""
+        if self.cfg.unknown_policy != "hold" or world.unknown is None or unmapped:
+            return False
+        if self._mem.unknown_m > 0.0 or not bool(np.any(proposal.q_rad != state.q_rad)):
+            return False
+        return not check.unknown_next_m > self._mem.unknown_m + self.cfg.away_tolerance_m
 
     def _unmapped_only(
         self,
@@ -371,11 +414,23 @@ class CollisionGuard:
         capped, _ = propose(state, qd_desired * (cap / ratio), p)
         return ServoState(capped.q_rad, capped.qd_rad_s, proposal.status)
 
-    def _brake(self, state: ServoState, check: PathCheck, req: float, p: ServoParams) -> ServoState:
+    def _brake(
+        self,
+        state: ServoState,
+        check: PathCheck,
+        req: float,
+        p: ServoParams,
+        *,
+        at_unknown: bool = False,
+    ) -> ServoState:
         braked, _ = propose(state, np.zeros_like(state.qd_rad_s), p)
         # the braking step follows the path verified on the previous tick; report where it is
         after = self.check_path(state.q_rad, braked, p)
-        reason = _reason(check, req)
+        reason = (
+            "at unknown space: hold the unmapped acknowledgement, or move away from it"
+            if at_unknown
+            else _reason(check, req)
+        )
         if self._mem.stop_ref_m is None:  # a new stop, not the same one held on
             self._mem.stop_ref_m = self._mem.clearance_m
             self._mem.stops += 1
@@ -405,6 +460,7 @@ class CollisionGuard:
         reason: str,
     ) -> ServoState:
         self._mem.clearance_m = check.at_next_m
+        self._mem.unknown_m = check.unknown_next_m
         ref = self._mem.stop_ref_m
         if ref is not None and check.at_next_m > ref + self.cfg.restart_hysteresis_m:
             self._mem.stop_ref_m = None  # the arm has really left the stop: re-armed
@@ -449,6 +505,12 @@ class CollisionGuard:
             unmapped_by=um.by,
             unmapped_line=self._line is not None,
             scene_primitives=world.scene.n_primitives,
+            unknown_distance_m=None
+            if world.unknown is None or not math.isfinite(self._mem.unknown_m)
+            else self._mem.unknown_m,
+            unknown_speed_cap=self.unknown_cap(self._mem.unknown_m)
+            if world.unknown is not None and not no_map
+            else 1.0,
         )
 
 

@@ -3,6 +3,7 @@ operator's held switches (override, unmapped motion). Pure: plain data, a clock 
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -42,6 +43,7 @@ class PathCheck:
     stopping_distance_m: float
     samples: int
     uncertainty_m: float = 0.0  # the closest map point's inflation u_i (0 for anything else)
+    unknown_next_m: float = math.inf  # q_next's distance to unknown space (inf: not known)
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,10 @@ class GuardReport:
     unmapped_by: str | None = None
     unmapped_line: bool = False  # a start-up path to a safe pose is being followed
     scene_primitives: int = 0
+    # the live map's unknown space: the arm's distance to it (None: no such map) and the cap
+    # on speed that it sets by guard.unknown_policy
+    unknown_distance_m: float | None = None
+    unknown_speed_cap: float = 1.0
 
 
 @dataclass(frozen=True)

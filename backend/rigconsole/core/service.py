@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from rigconsole.clock import Clock
-from rigconsole.collision import CapsuleModel, WorldHolder, WorldSettings
+from rigconsole.collision import CapsuleModel, UnknownSpace, WorldHolder, WorldSettings
 from rigconsole.collision import world as collision_world
 from rigconsole.collision.scene import StaticScene
 from rigconsole.config import ConsoleConfig
@@ -373,12 +373,16 @@ class CoreService:
         points_m: np.ndarray[Any, Any],
         map_id: str,
         inflation_m: np.ndarray[Any, Any] | None = None,
+        unknown: UnknownSpace | None = None,
     ) -> None:
         """The guard's copy of the active map and each point's uncertainty (the inflation
-        kept on top of the margin, mapping/uncertainty.py); built off the servo thread,
-        swapped in."""
+        kept on top of the margin, mapping/uncertainty.py), and the live map's unknown space
+        (its distance field); built off the servo thread, swapped in."""
         self.world.rebuild_async(
-            np.asarray(points_m, dtype=np.float64), map_id=map_id, inflation_m=inflation_m
+            np.asarray(points_m, dtype=np.float64),
+            map_id=map_id,
+            inflation_m=inflation_m,
+            unknown=unknown,
         )
 
     def ptu_move(self, pan_rad: float, tilt_rad: float, source: str) -> tuple[float, float]:

@@ -294,10 +294,15 @@ def local_plan(
 
 
 def run_local(
-    io: ScanIO, params: LocalScanParams, log: ReadingLog, limits: tuple[float, float, float, float]
+    io: ScanIO,
+    params: LocalScanParams,
+    log: ReadingLog,
+    limits: tuple[float, float, float, float],
+    centre_rad: tuple[float, float] | None = None,
 ) -> None:
-    """Step through the local grid; at each step keep the mean of the 3 median readings."""
-    centre = io.position()
+    """Step through the local grid (around ``centre_rad``, else the PTU's direction now); at
+    each step keep the mean of the 3 median readings."""
+    centre = io.position() if centre_rad is None else centre_rad
     steps = local_plan(params, centre, limits)
     for i, (pan, tilt) in enumerate(steps):
         io.goto(pan, tilt, params.reposition_speed_rad_s)

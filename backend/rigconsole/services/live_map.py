@@ -18,9 +18,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from rigconsole.collision import UnknownSpace
 from rigconsole.collision.gaps import sampling_gap_m
+from rigconsole.mapping.explore import Sector, best_sector, unknown_directions
 from rigconsole.mapping.livemap import LiveMap, Removal, ScanInput
 from rigconsole.mapping.scan_input import make_scan_input, readings_from_array
+from rigconsole.scan_params import LocalScanParams
 
 if TYPE_CHECKING:
     from rigconsole.rig import RigService
@@ -36,6 +39,7 @@ class MapOutput:
     inflation_m: F64
     removed_m: F64  # points removed recently (the 3D view shows them for a while)
     update_s: float
+    unknown: UnknownSpace | None = None  # the workspace's unknown voxels
 
 
 class LiveMapFeed:
@@ -89,7 +93,9 @@ class LiveMapFeed:
             points, terms = live.kept_points()
             gap = sampling_gap_m(points, self.rig.cfg.guard.map_max_gap_m)
             removed = live.removed_since(self._recent())
-        return MapOutput(points, gap + terms, removed, time.perf_counter() - t0)
+            spec = live.grid.spec
+            unknown = UnknownSpace.of(live.grid.unknown_mask(), spec.lo_m, spec.voxel_m)
+        return MapOutput(points, gap + terms, removed, time.perf_counter() - t0, unknown)
 
     def _recent(self) -> set[int]:
         horizon = time.time() - self.cfg.removed_visible_s
@@ -103,6 +109,20 @@ class LiveMapFeed:
             f"(from scans {', '.join(map(str, removal.from_scans))})",
             data=data,
         )
+
+    def next_sector(
+        self, T_base_ptu: F64, limits_rad: tuple[float, float, float, float],
+        local: LocalScanParams,
+    ) -> Sector | None:  # fmt: skip
+        """The local-scan-sized PTU sector with the most unknown voxels in reach (None: no
+        live map yet, or nothing unknown in reach)."""
+        live = self._map
+        if live is None:
+            return None
+        centres = live.grid.spec.centres_m(np.flatnonzero(~live.grid.seen))
+        reach = max(s.max_range_m for s in self.rig.cfg.rig.range.sensors)
+        dirs = unknown_directions(centres, T_base_ptu, self.cfg.carve_min_range_m, reach)
+        return best_sector(dirs, limits_rad, local.half_width_pan_rad, local.half_width_tilt_rad)
 
     def summary(self) -> dict[str, Any]:
         live = self._map

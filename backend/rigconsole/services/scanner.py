@@ -74,6 +74,7 @@ class ActiveScan:
     # the commanded pose at the start: the arm is held if the setpoint never leaves it (the
     # measured pose jitters with the servo; it places the readings)
     setpoint_q_rad: F64 = None
+    centre_rad: tuple[float, float] | None = None  # a local scan's centre (else the PTU's)
 
 
 class ScanService:
@@ -163,7 +164,13 @@ class ScanService:
                 )
         return params
 
-    def start(self, kind: str, overrides: dict[str, Any], role: str) -> int:
+    def start(
+        self,
+        kind: str,
+        overrides: dict[str, Any],
+        role: str,
+        centre_rad: tuple[float, float] | None = None,
+    ) -> int:
         if kind not in ("main", "local"):
             raise BadRequest("kind must be 'main' or 'local'", field="kind")
         params = self.params_for(kind, overrides)
@@ -186,6 +193,7 @@ class ScanService:
             self.store.set_pose(scan_id, [float(v) for v in q])  # the pose that places it
             scan = ActiveScan(scan_id, kind, params, q, T)
             scan.setpoint_q_rad = np.array(held, dtype=np.float64)
+            scan.centre_rad = centre_rad
             self._current = scan
         rig.events.record(
             "scan_started", f"{kind} scan {scan_id} started", role=role, data={"id": scan_id}
@@ -247,7 +255,7 @@ class ScanService:
             if isinstance(scan.params, MainScanParams):
                 run_main(io, scan.params, scan.log)
             else:
-                run_local(io, scan.params, scan.log, self.rig.ptu_limits_rad)
+                run_local(io, scan.params, scan.log, self.rig.ptu_limits_rad, scan.centre_rad)
         except Cancelled:
             status, message = "cancelled", "cancelled by request"
             self._halt_ptu(scan)
@@ -330,14 +338,15 @@ class ScanService:
             )
             ids = sorted(i for i in ids if self.store.get(i) is not None)
             out = self.live.update(ids)
-            points, inflation_m = out.points_m, out.inflation_m
+            points, inflation_m, unknown = out.points_m, out.inflation_m, out.unknown
             map_id = "live:" + ",".join(map(str, ids))
+            self.rig.viz.show_removed(out.removed_m)
         else:
             ids = [i for i in self.store.active_ids() if self.store.get(i) is not None]
             points, inflation_m = self._map_with_uncertainty(ids)
-            map_id = "scans:" + ",".join(map(str, ids))
+            map_id, unknown = "scans:" + ",".join(map(str, ids)), None
         self.map_ids = ids
-        self.rig.set_map(points, map_id, inflation_m)
+        self.rig.set_map(points, map_id, inflation_m, unknown=unknown if points.size else None)
         return {
             "scan_ids": ids,
             "point_count": int(points.shape[0]),
@@ -364,6 +373,17 @@ class ScanService:
         extra = np.concatenate(sensor_terms) if sensor_terms else np.empty(0)
         return points, sampling_gap_m(points, gcfg.map_max_gap_m) + extra
 
+    def scan_unknown(self, role: str) -> dict[str, Any]:
+        """A local scan of the PTU sector with the most unknown voxels in the sensors' reach
+        (the live map's), from the arm's pose now. 409 ``nothing_unknown`` if there is none."""
+        q = np.array(self.rig.snapshot().measured_q_rad, dtype=np.float64)
+        T = pose_base_ptu(self.rig.kin, q, self.rig.cfg.arm.ptu_mount)
+        sector = self.live.next_sector(T, self.rig.ptu_limits_rad, self.cfg.local)
+        if sector is None:
+            raise Refused("nothing_unknown", "no unknown space in the sensors' reach")
+        scan_id = self.start("local", {}, role, centre_rad=(sector.pan_rad, sector.tilt_rad))
+        return {"id": scan_id, **sector.__dict__}
+
     def set_map(self, scan_ids: list[int] | None) -> dict[str, Any]:
         if scan_ids is not None:
             for i in scan_ids:
@@ -382,6 +402,7 @@ class ScanService:
             "point_count": self._map_point_count(),
             "default": self.store.selection() is None,
             "world_point_count": n,
+            "live": self.live.summary(),
         }
 
     def _map_point_count(self) -> int:

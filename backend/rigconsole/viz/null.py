@@ -15,6 +15,8 @@ class PlanView(Protocol):
 
     def clear_plan(self) -> None: ...
 
+    def show_removed(self, points_m: NDArray[np.float64]) -> None: ...
+
 
 class NullViz:
     """``rig.viz`` when the 3D view is off (RIGCONSOLE_VIZ=0): every call is a no-op."""
@@ -25,6 +27,9 @@ class NullViz:
         return None
 
     def clear_plan(self) -> None:
+        return None
+
+    def show_removed(self, points_m: NDArray[np.float64]) -> None:
         return None
 
     def stats(self) -> dict[str, Any]:

@@ -26,6 +26,7 @@ import viser
 
 from rigconsole.viz.geometry import F64
 from rigconsole.viz.layers import CloudLayer, PlanLayer, ScanLayer, add_truth
+from rigconsole.viz.livemap_layer import LiveMapLayer
 from rigconsole.viz.scene import ArmScene, CapsuleStates
 
 if TYPE_CHECKING:
@@ -65,6 +66,7 @@ class VizService:
         self.cloud = CloudLayer(self.server)
         self.scan = ScanLayer(self.server)
         self.plan = PlanLayer(self.server, rig.kin, rig.capsules)
+        self.livemap = LiveMapLayer(self.server, rig.cfg.mapping.removed_visible_s)
         sim_world = rig.sim_world
         self.truth = add_truth(self.server, sim_world.cfg) if sim_world is not None else []
         self._recolor = False
@@ -168,6 +170,12 @@ class VizService:
         with self._lock:
             self.plan.clear()
 
+    def show_removed(self, points_m: F64) -> None:
+        """Points the live map just removed as stale (scan service, any thread): shown for a
+        while (mapping.removed_visible_s) in their own colour."""
+        with self._lock, self.server.atomic():
+            self.livemap.show_removed(points_m)
+
     # ---- one update ------------------------------------------------------------------------
     def step(self) -> None:
         """Read the rig once and send what changed (the viz thread calls this at rate_hz)."""
@@ -198,6 +206,7 @@ class VizService:
             self._update_cloud(world.version, world.points_m, q, moved)
             self._update_scan(q, pan, tilt, ranges)
             self._update_status(report)
+            self.livemap.update(rig.scanner.live.current, self._segments(q))
 
     def _segments(self, q: F64) -> tuple[F64, F64, F64]:
         caps = self.rig.capsules

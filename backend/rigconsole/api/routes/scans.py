@@ -65,6 +65,13 @@ class ScanStarted(BaseModel):
     id: int
 
 
+class UnknownScanStarted(BaseModel):
+    id: int = Field(description="the local scan started")
+    pan_rad: float = Field(description="the sector's centre: pan, radians")
+    tilt_rad: float = Field(description="the sector's centre: tilt, radians")
+    unknown_voxels: int = Field(description="never-observed voxels in the sector, in reach")
+
+
 class MapRequest(StrictBody):
     scan_ids: list[RowId] | None = Field(
         description="the scans whose union is the active map; null = the latest complete scan",
@@ -207,6 +214,19 @@ def _parse_import(chunks: list[bytes]) -> NDArray[np.float64]:
 def put_map(body: MapRequest, rig: RigDep, _role: OperatorDep) -> dict[str, Any]:
     """Choose the active map (the union of these scans); it feeds the collision guard."""
     return rig.scanner.set_map(body.scan_ids)
+
+
+@router.post(
+    "/map/scan-unknown",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=UnknownScanStarted,
+    responses=errors(409, 503),
+    dependencies=[rate_limited("scans")],
+)
+async def scan_unknown(rig: RigDep, role: OperatorDep) -> dict[str, Any]:
+    """Scan what is unknown: a local scan of the PTU sector with the most never-observed
+    voxels of the live map in the sensors' reach (409 ``nothing_unknown`` if there is none)."""
+    return await run_in_threadpool(rig.scanner.scan_unknown, role.value)
 
 
 @router.get("/map", response_model=MapState)
