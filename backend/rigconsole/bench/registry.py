@@ -47,6 +47,15 @@ def _plan(*, quick: bool = False) -> Iterator[dict[str, Any]]:
 BENCHES["plan"] = _plan
 
 
+def _map(*, quick: bool = False) -> Iterator[dict[str, Any]]:
+    from rigconsole.bench.map import run
+
+    return run(quick=quick)
+
+
+BENCHES["map"] = _map
+
+
 def _video(*, quick: bool = False) -> Iterator[dict[str, Any]]:
     from rigconsole.bench.video import run
 
