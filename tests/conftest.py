@@ -34,3 +34,6 @@ def pytest_sessionstart(session: object) -> None:
     guard(rest, rest, np.zeros(5), ServoParams.from_config(cfg.arm, cfg.servo))
     warm_planner(cfg, capsules, holder.current())
     sampling_gap_m(np.random.default_rng(0).uniform(0, 1, (64, 3)), g.map_max_gap_m)
+    from rigconsole.mapping import ray_kernels
+
+    ray_kernels.warmup()

@@ -25,6 +25,7 @@ from rigconsole.errors import BadRequest
 from rigconsole.hardware.protocols import F64
 from rigconsole.kinematics.arm import ArmKinematics
 from rigconsole.kinematics.head import pose_base_head
+from rigconsole.mapping import ray_kernels
 from rigconsole.mapping.sensors import Calibration
 from rigconsole.planning.goals import Goal
 from rigconsole.services.planner import PlanService
@@ -81,6 +82,7 @@ class RigService:
         self.core.start()  # its "core_ready" event follows once its kernels are warm
         self.core.on_restart.append(self.scanner.refresh_map)  # a new core gets the map again
         self.world.warmup()
+        ray_kernels.warmup()  # the live map's kernels, before the first scan completes
         self.plans.start()  # the planner's kernels compile on its worker thread (waited for)
         self.scanner.load_map()  # the stored active map feeds the guard after a restart
 

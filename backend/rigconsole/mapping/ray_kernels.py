@@ -331,3 +331,14 @@ def point_evidence_reference(
         contra += c.astype(np.int32)
         support += s.astype(np.int32)
     return contra, support
+
+
+def warmup() -> None:
+    """Compile (or load from numba's cache) both kernels: the first scan must not pay."""
+    o, u = np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]])
+    r, sl, yes = np.array([0.5]), np.array([0.01]), np.ones(1, bool)
+    lo, dims = np.array([-0.1, -0.1, -0.1]), np.array([4, 4, 4], np.int64)
+    carve_counts(o, u, r, sl, yes, yes, lo, 0.1, dims, 0.02, 0.05)
+    point_evidence(
+        o, u, r, sl, yes, yes, np.array([[0.2, 0.0, 0.0]]), yes, lo, 0.1, dims, 0.02, 0.05
+    )
