@@ -114,3 +114,14 @@ def test_the_map_rebuilt_from_the_stored_scans_equals_the_live_one(tmp_path: Pat
     assert np.array_equal(same.grid.log_odds, grid_live.log_odds)
     assert np.array_equal(same.grid.seen, grid_live.seen)
     assert np.array_equal(same.removed_by, feed.current.removed_by)
+
+
+def test_a_map_of_imported_points_carves_nothing_and_claims_no_unknown_space(
+    tmp_path: Path,
+) -> None:
+    svc, _ = _stand_in(tmp_path / "import.db")
+    pts = np.array([[0.5, 0.0, 0.3], [0.5, 0.1, 0.3], [0.5, 0.2, 0.3]])
+    scan_id = svc.store.add_complete("import", pts, {"format": "3dmapdata.txt"}, "operator")
+    out = LiveMapFeed(svc).update([scan_id])  # type: ignore[arg-type]
+    assert np.allclose(out.points_m, pts, atol=1e-6)
+    assert out.unknown is None  # guarded as a points-only map, as before the live map

@@ -40,6 +40,16 @@ def _timed_add(live: LiveMap, scan: ScanInput) -> tuple[float, float]:
     return (time.perf_counter() - w0) * 1e3, (time.process_time() - c0) * 1e3
 
 
+def _copy_of(live: LiveMap, cfg: Any) -> LiveMap:
+    """A live map in the same state (to time one more update of it)."""
+    out = LiveMap(cfg.mapping, cfg.guard.beam_half_angle_rad)
+    out.grid = live.grid.copy()
+    out.scan_ids = list(live.scan_ids)
+    for name in ("points_m", "terms_m", "point_scan", "contra", "support", "removed_by"):
+        setattr(out, name, getattr(live, name).copy())
+    return out
+
+
 def _use(env: EpisodeEnv, live: LiveMap, *, with_unknown: bool = True) -> None:
     pts, terms = live.kept_points()
     infl = sampling_gap_m(pts, env.cfg.guard.map_max_gap_m) + terms
@@ -89,9 +99,9 @@ def _jog_sequence(env: EpisodeEnv, starts: F64, pipe_xyz: F64) -> dict[str, floa
             env.loop.command_velocity(Mode.XYZ, (float(d[0]), float(d[1]), float(d[2]), 0.0, 0.0),
                                       source="teleop")  # fmt: skip
             env.clock.advance(env.loop.params.dt_s)
-            t0 = time.perf_counter()
+            t0 = time.process_time()  # CPU time: the machine is shared
             env.loop.tick()
-            tick_s.append(time.perf_counter() - t0)
+            tick_s.append(time.process_time() - t0)
         stops += len(env.stops) - before
         world, _ = true_clearances(env, env.arm.read_joints()[None])
         worst = min(worst, float(world[0]))
@@ -120,8 +130,11 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
     warm = LiveMap(cfg.mapping, cfg.guard.beam_half_angle_rad)  # compile the kernels first
     warm.add_scan(s1)
     warm.add_scan(ScanInput(2, s2.points_m[:10], s2.sensor_terms_m[:10], s2.rays))
-    live = LiveMap(cfg.mapping, cfg.guard.beam_half_angle_rad)
-    main_ms, main_cpu = _timed_add(live, s1)
+    runs = []
+    for _ in range(1 if quick else 3):  # the least of a few: the machine is shared
+        live = LiveMap(cfg.mapping, cfg.guard.beam_half_angle_rad)
+        runs.append(_timed_add(live, s1))
+    main_ms, main_cpu = min(r[0] for r in runs), min(r[1] for r in runs)
     yield {"case": "main_scan", "rays": len(s1.rays or ()), "points": len(s1.points_m),
            "update_ms": round(main_ms, 1), "update_cpu_ms": round(main_cpu, 1),
            "voxels": live.grid.counts()}  # fmt: skip
@@ -130,7 +143,10 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
     starts = _jog_starts(env, np.array(pipe.centre_m), rng, 4 if quick else 12)
     _use(env, live)
     jog_before = _jog_sequence(env, starts, np.array(pipe.centre_m))
+    again = [_timed_add(_copy_of(live, cfg), s2) for _ in range(0 if quick else 2)]
     local_ms, local_cpu = _timed_add(live, s2)
+    local_ms = min([local_ms, *(r[0] for r in again)])
+    local_cpu = min([local_cpu, *(r[1] for r in again)])
     pts = s1.points_m
     kept = live.kept[: len(pts)]
     pipe_only = SimWorld(WorldConfig(primitives=[pipe]))
@@ -173,7 +189,7 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
         "min_true_clearance_m": round(
             min(jog_before["min_true_clearance_m"], jog_after["min_true_clearance_m"]), 4
         ),
-        "guard_tick_us_median_with_unknown": round(jog_after["tick_us_median"], 1),
-        "guard_tick_us_median_points_only": round(jog_points_only["tick_us_median"], 1),
+        "loop_tick_cpu_us_median_with_unknown": round(jog_after["tick_us_median"], 1),
+        "loop_tick_cpu_us_median_points_only": round(jog_points_only["tick_us_median"], 1),
         "unknown_lookup_us_median": round(lookup_us, 2),
     }

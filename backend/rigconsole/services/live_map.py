@@ -94,7 +94,11 @@ class LiveMapFeed:
             gap = sampling_gap_m(points, self.rig.cfg.guard.map_max_gap_m)
             removed = live.removed_since(self._recent())
             spec = live.grid.spec
-            unknown = UnknownSpace.of(live.grid.unknown_mask(), spec.lo_m, spec.voxel_m)
+            unknown = (  # a map of points only (imports) knows nothing of free space
+                UnknownSpace.of(live.grid.unknown_mask(), spec.lo_m, spec.voxel_m)
+                if bool(live.grid.seen.any())
+                else None
+            )
         return MapOutput(points, gap + terms, removed, time.perf_counter() - t0, unknown)
 
     def _recent(self) -> set[int]:
