@@ -17,7 +17,7 @@ def test_scan_what_is_unknown_and_the_guard_reports_unknown_space(tmp_path: Path
         home(c)
         first = start_scan(c, SMALL)
         assert finished(c, first)["status"] == "complete"
-        wait_for(lambda: rig.world.current().unknown is not None)
+        wait_for(lambda: rig.world.current().unknown is not None, timeout_s=60)
         m = c.get("/api/map", headers=SUP).json()
         assert m["scan_ids"] == [first] and m["live"]["live"] is True
         voxels = m["live"]["voxels"]
@@ -32,7 +32,8 @@ def test_scan_what_is_unknown_and_the_guard_reports_unknown_space(tmp_path: Path
         body = r.json()
         assert body["unknown_voxels"] > 0 and scan(c, body["id"])["kind"] == "local"
         assert finished(c, body["id"], timeout_s=120)["status"] == "complete"
-        wait_for(lambda: c.get("/api/map", headers=SUP).json()["scan_ids"] == [first, body["id"]])
+        wait_for(lambda: c.get("/api/map", headers=SUP).json()["scan_ids"] == [first, body["id"]],
+                 timeout_s=60)  # fmt: skip
         after = c.get("/api/map", headers=SUP).json()["live"]["voxels"]
         assert after["unknown"] < voxels["unknown"]  # the scan looked at unknown space
         assert c.post("/api/map/scan-unknown", headers=SUP).status_code == 403

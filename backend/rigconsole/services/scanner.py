@@ -12,9 +12,11 @@ serial ports. A device fault mid-scan (a silent or garbled PTU, a lost range bri
 scan "failed" with the points read so far filtered and kept; the core records the fault and its
 poller reconnects the driver; the arm is never touched.
 
-The active map is the union of the chosen scans (default: the latest complete scan); it is
-handed to the core (the guard's world) and to ``rig.world`` (the planner's and the 3D view's),
-each built off its control thread and swapped in atomically.
+The active map is the live map (``mapping.live``, services/live_map.py: every complete scan,
+or the chosen ones, oldest first, newer rays removing stale points), or else the union of the
+chosen scans (default: the latest complete scan); it is handed to the core (the guard's world)
+and to ``rig.world`` (the planner's and the 3D view's), each built off its control thread and
+swapped in atomically.
 """
 
 from __future__ import annotations
