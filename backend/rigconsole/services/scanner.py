@@ -348,7 +348,7 @@ class ScanService:
             points, inflation_m = self._map_with_uncertainty(ids)
             map_id, unknown = "scans:" + ",".join(map(str, ids)), None
         self.map_ids = ids
-        self.rig.set_map(points, map_id, inflation_m, unknown=unknown if points.size else None)
+        self.rig.set_map(points, map_id, inflation_m, unknown=unknown)
         return {
             "scan_ids": ids,
             "point_count": int(points.shape[0]),
