@@ -39,3 +39,6 @@ def pytest_sessionstart(session: object) -> None:
     ends = np.zeros((1, capsules.n_capsules, 3))
     min_clearance_kernel(np.zeros((1, 3)), ends, ends + 0.1, capsules.radius_m,
                          capsules.world_mask, 0.0, 0.15)  # fmt: skip
+    from rigconsole.mapping import ray_kernels
+
+    ray_kernels.warmup()

@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from rigconsole.er4u_config import ArmDeviceConfig
 from rigconsole.limits_config import LimitsConfig
+from rigconsole.mapping_config import MappingConfig
 from rigconsole.operator_config import GamepadConfig, SessionConfig, TeleopConfig
 from rigconsole.recorder_config import RecorderConfig
 from rigconsole.scan_params import ScanConfig
@@ -303,6 +304,11 @@ class GuardConfig(_Frozen):
     override_timeout_s: Annotated[float, Field(gt=0, le=600)] = 30.0
     # exact clearance is computed out to this distance; beyond it "at least the horizon"
     horizon_m: Annotated[float, Field(gt=0, le=1.0)] = 0.15
+    # unknown space (the live map's never-observed voxels): "slow" caps the speed near it,
+    # from full speed at unknown_caution_m down to no_map_speed_fraction at it; "hold" also
+    # holds the arm at it, as with no map, unless the unmapped acknowledgement is held
+    unknown_policy: Literal["slow", "hold"] = "slow"
+    unknown_caution_m: Annotated[float, Field(gt=0, le=1.0)] = 0.10
     # disabling the guard is allowed only in simulation (refused otherwise)
     enabled: bool = True
 
@@ -457,6 +463,7 @@ class ConsoleConfig(_Frozen):
     sessions: SessionConfig = SessionConfig()  # config/sessions.toml
     limits: LimitsConfig = LimitsConfig()  # config/limits.toml
     recorder: RecorderConfig = RecorderConfig()  # config/recorder.toml
+    mapping: MappingConfig = MappingConfig()  # the live map (mapping_config.py)
 
     @model_validator(mode="after")
     def _guard_off_only_in_simulation(self) -> ConsoleConfig:

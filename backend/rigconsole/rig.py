@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from rigconsole.clock import Clock, MonotonicClock, ScaledClock
-from rigconsole.collision import CapsuleModel, WorldHolder, WorldSettings
+from rigconsole.collision import CapsuleModel, UnknownSpace, WorldHolder, WorldSettings
 from rigconsole.collision.scene import StaticScene
 from rigconsole.config import ConsoleConfig
 from rigconsole.control.commands import Mode
@@ -25,6 +25,7 @@ from rigconsole.errors import BadRequest
 from rigconsole.hardware.protocols import F64
 from rigconsole.kinematics.arm import ArmKinematics
 from rigconsole.kinematics.head import pose_base_head
+from rigconsole.mapping import ray_kernels
 from rigconsole.mapping.sensors import Calibration
 from rigconsole.planning.goals import Goal
 from rigconsole.services.planner import PlanService
@@ -81,6 +82,7 @@ class RigService:
         self.core.start()  # its "core_ready" event follows once its kernels are warm
         self.core.on_restart.append(self.scanner.refresh_map)  # a new core gets the map again
         self.world.warmup()
+        ray_kernels.warmup()  # the live map's kernels, before the first scan completes
         self.plans.start()  # the planner's kernels compile on its worker thread (waited for)
         self.scanner.load_map()  # the stored active map feeds the guard after a restart
 
@@ -138,17 +140,26 @@ class RigService:
         return SimScene(world, self.capsules, head_pose)
 
     def set_map(
-        self, points_m: F64, map_id: str, inflation_m: F64 | None = None, *, wait: bool = False
+        self,
+        points_m: F64,
+        map_id: str,
+        inflation_m: F64 | None = None,
+        *,
+        wait: bool = False,
+        unknown: UnknownSpace | None = None,
     ) -> None:
         """The active map to both copies: the core's (the guard's) and the web process's (the
         planner's and the 3D view's), each built off its control thread. ``wait``: return
-        once the web copy is built (tests, scripted scenarios)."""
+        once the web copy is built (tests, scripted scenarios). ``unknown``: the live map's
+        unknown space (the guard's distance-to-unknown field is built from it, off the loop)."""
         if wait:
-            self.world.rebuild(points_m, map_id=map_id, inflation_m=inflation_m)
+            self.world.rebuild(points_m, map_id=map_id, inflation_m=inflation_m, unknown=unknown)
         else:
-            self.world.rebuild_async(points_m, map_id=map_id, inflation_m=inflation_m)
+            self.world.rebuild_async(
+                points_m, map_id=map_id, inflation_m=inflation_m, unknown=unknown
+            )
         self.core.call("set_map", points_m=points_m, map_id=map_id, inflation_m=inflation_m,
-                       reply_timeout_s=30.0)  # fmt: skip
+                       unknown=unknown, reply_timeout_s=30.0)  # fmt: skip
 
     def ptu_port(self, source: str) -> CorePtu:
         return CorePtu(self.core, source)

@@ -12,9 +12,11 @@ serial ports. A device fault mid-scan (a silent or garbled PTU, a lost range bri
 scan "failed" with the points read so far filtered and kept; the core records the fault and its
 poller reconnects the driver; the arm is never touched.
 
-The active map is the union of the chosen scans (default: the latest complete scan); it is
-handed to the core (the guard's world) and to ``rig.world`` (the planner's and the 3D view's),
-each built off its control thread and swapped in atomically.
+The active map is the live map (``mapping.live``, services/live_map.py: every complete scan,
+or the chosen ones, oldest first, newer rays removing stale points), or else the union of the
+chosen scans (default: the latest complete scan); it is handed to the core (the guard's world)
+and to ``rig.world`` (the planner's and the 3D view's), each built off its control thread and
+swapped in atomically.
 """
 
 from __future__ import annotations
@@ -43,9 +45,11 @@ from rigconsole.mapping.patterns import (
     run_local,
     run_main,
 )
+from rigconsole.mapping.scan_input import readings_to_array
 from rigconsole.mapping.sensors import Calibration
 from rigconsole.mapping.uncertainty import range_uncertainty_m
 from rigconsole.scan_params import LocalScanParams, MainScanParams
+from rigconsole.services.live_map import LiveMapFeed
 from rigconsole.storage.scans import ScanRecord, ScanStore
 
 if TYPE_CHECKING:
@@ -92,6 +96,7 @@ class ScanService:
         self._current: ActiveScan | None = None
         self._last: ActiveScan | None = None
         self.map_ids: list[int] = []
+        self.live = LiveMapFeed(self)
 
     # ---- state ---------------------------------------------------------------------------
     @property
@@ -165,7 +170,13 @@ class ScanService:
                 )
         return params
 
-    def start(self, kind: str, overrides: dict[str, Any], role: str) -> int:
+    def start(
+        self,
+        kind: str,
+        overrides: dict[str, Any],
+        role: str,
+        centre_rad: tuple[float, float] | None = None,
+    ) -> int:
         if kind not in ("main", "local"):
             raise BadRequest("kind must be 'main' or 'local'", field="kind")
         params = self.params_for(kind, overrides)
@@ -178,6 +189,8 @@ class ScanService:
             except Exception:
                 self.store.delete(scan_id)
                 raise
+            self.store.set_pose(scan_id, [float(v) for v in scan.q_rad])  # the pose that places it
+            scan.centre = centre_rad
         rig.events.record(
             "scan_started", f"{kind} scan {scan_id} started", role=role, data={"id": scan_id}
         )
@@ -209,7 +222,7 @@ class ScanService:
             except Exception:
                 self._restore(record)
                 raise
-            for row in self.store.readings(scan_id):
+            for row in self._readings(scan_id):
                 scan.log.add(row[0], row[1], row[2], (row[3], row[4]), int(row[5]))
             scan.redo = tuple(int(i) for i in coverage.get("missing", ()))
             centre = coverage.get("centre")
@@ -234,8 +247,12 @@ class ScanService:
             message=record.message,
             progress=record.progress,
             coverage=record.extra.get("coverage"),
-            readings=self.store.readings(record.id),
+            readings=self._readings(record.id),
         )
+
+    def _readings(self, scan_id: int) -> F64:
+        rows = self.store.readings(scan_id)
+        return np.empty((0, 6)) if rows is None else rows
 
     def _ready_to_scan(self) -> F64:
         if self.active is not None:
@@ -379,8 +396,7 @@ class ScanService:
         try:
             status, message, figures = self._judge(scan, status, message)
             cloud = self.finish_cloud(scan)
-            a = scan.log.arrays()
-            readings = np.column_stack([a.t_s, a.pan_rad, a.tilt_rad, a.volts_v, a.pass_id])
+            readings = readings_to_array(scan.log.arrays())
             self.store.finish(
                 scan.id,
                 status=status,
@@ -422,12 +438,27 @@ class ScanService:
             self.refresh_map()
 
     def refresh_map(self) -> dict[str, Any]:
-        """Hand the active map (union of the chosen scans) to the collision world."""
-        ids = [i for i in self.store.active_ids() if self.store.get(i) is not None]
-        points, inflation_m = self._map_with_uncertainty(ids)
+        """Hand the active map to the collision worlds: the live map (mapping.live: every
+        complete scan, or the chosen ones, oldest first, rays carving stale points away), or
+        the union of the chosen scans."""
+        if self.rig.cfg.mapping.live:
+            chosen = self.store.selection()
+            ids = (
+                chosen
+                if chosen is not None
+                else self.store.complete_ids(self.rig.cfg.mapping.max_scans)
+            )
+            ids = sorted(i for i in ids if self.store.get(i) is not None)
+            out = self.live.update(ids)
+            points, inflation_m, unknown = out.points_m, out.inflation_m, out.unknown
+            map_id = "live:" + ",".join(map(str, ids))
+            self.rig.viz.show_removed(out.removed_m)
+        else:
+            ids = [i for i in self.store.active_ids() if self.store.get(i) is not None]
+            points, inflation_m = self._map_with_uncertainty(ids)
+            map_id, unknown = "scans:" + ",".join(map(str, ids)), None
         self.map_ids = ids
-        map_id = "scans:" + ",".join(map(str, ids))
-        self.rig.set_map(points, map_id, inflation_m)
+        self.rig.set_map(points, map_id, inflation_m, unknown=unknown)
         return {
             "scan_ids": ids,
             "point_count": int(points.shape[0]),
@@ -454,6 +485,17 @@ class ScanService:
         extra = np.concatenate(sensor_terms) if sensor_terms else np.empty(0)
         return points, sampling_gap_m(points, gcfg.map_max_gap_m) + extra
 
+    def scan_unknown(self, role: str) -> dict[str, Any]:
+        """A local scan of the PTU sector with the most unknown voxels in the sensors' reach
+        (the live map's), from the arm's pose now. 409 ``nothing_unknown`` if there is none."""
+        q = np.array(self.rig.snapshot().measured_q_rad, dtype=np.float64)
+        T = pose_base_ptu(self.rig.kin, q, self.rig.cfg.arm.ptu_mount)
+        sector = self.live.next_sector(T, self.rig.ptu_limits_rad, self.cfg.local)
+        if sector is None:
+            raise Refused("nothing_unknown", "no unknown space in the sensors' reach")
+        scan_id = self.start("local", {}, role, centre_rad=(sector.pan_rad, sector.tilt_rad))
+        return {"id": scan_id, **sector.__dict__}
+
     def set_map(self, scan_ids: list[int] | None) -> dict[str, Any]:
         if scan_ids is not None:
             for i in scan_ids:
@@ -469,10 +511,17 @@ class ScanService:
         n = self.rig.world.current().n_points
         return {
             "scan_ids": list(self.map_ids),
-            "point_count": int(self.store.union(self.map_ids).shape[0]),
+            "point_count": self._map_point_count(),
             "default": self.store.selection() is None,
             "world_point_count": n,
+            "live": self.live.summary(),
         }
+
+    def _map_point_count(self) -> int:
+        live = self.live.current
+        if self.rig.cfg.mapping.live and live is not None and live.scan_ids == self.map_ids:
+            return int(np.count_nonzero(live.kept))
+        return int(self.store.union(self.map_ids).shape[0])
 
     def delete(self, scan_id: int) -> None:
         if self.active == scan_id:

@@ -182,13 +182,25 @@ class ScanStore:
             ),
         )
 
-    def readings(self, scan_id: int) -> F64:
-        """(N, 6) raw readings of a finished scan (empty if none were kept)."""
+    def set_pose(self, scan_id: int, q_rad: list[float]) -> None:
+        """The arm pose that places the scan's readings (the one measured once it was held)."""
+        self.db.execute("UPDATE scans SET q_rad = ? WHERE id = ?", (json.dumps(q_rad), scan_id))
+
+    def readings(self, scan_id: int) -> F64 | None:
+        """(R, 6) the scan's raw readings, or None (imports, scans from before they were kept)."""
         rows = self.db.query("SELECT readings FROM scans WHERE id = ?", (scan_id,))
-        if not rows or not rows[0][0]:
-            return np.empty((0, READING_COLUMNS))
-        flat = np.frombuffer(rows[0][0], dtype="<f8")
-        return flat.reshape(-1, READING_COLUMNS).copy()
+        if not rows or rows[0][0] is None:
+            return None
+        return np.frombuffer(rows[0][0], dtype="<f8").reshape(-1, 6).copy()
+
+    def complete_ids(self, limit: int) -> list[int]:
+        """The newest ``limit`` complete scans (imports left out), oldest first."""
+        rows = self.db.query(
+            "SELECT id FROM scans WHERE status = 'complete' AND kind != 'import' "
+            "ORDER BY id DESC LIMIT ?",
+            (limit,),
+        )
+        return sorted(int(r[0]) for r in rows)
 
     def reopen(self, scan_id: int) -> None:
         """Mark a finished scan running again (it is being resumed)."""
