@@ -27,6 +27,7 @@ from rigconsole.api.limits import IMPORT_PATH, BodySizeLimit, RateLimiter
 from rigconsole.api.openapi import document_errors
 from rigconsole.api.routes import events as events_routes
 from rigconsole.api.routes import guard, ptu, robot, state
+from rigconsole.api.routes import janus as janus_routes
 from rigconsole.api.routes import plans as plans_routes
 from rigconsole.api.routes import scans as scans_routes
 from rigconsole.api.routes import session as session_routes
@@ -154,7 +155,8 @@ def create_app(
     plans_routes.install_plan_errors(app)  # planning refusals: reason code + details
     app.include_router(plans_routes.router, prefix="/api")
     app.include_router(session_routes.router, prefix="/api")  # login, logout, tickets
-    for module in (state, robot, ptu, guard, events_routes, scans_routes, video_routes):
+    for module in (state, robot, ptu, guard, events_routes, scans_routes, video_routes,
+                   janus_routes):  # fmt: skip
         app.include_router(module.router, prefix="/api")
     app.state.viz = None
     app.state.video = None

@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from rigconsole.janus_config import DEFAULT_DIRECT_CAPS, JanusConfig, Role
 from rigconsole.limits_config import LimitsConfig
 from rigconsole.operator_config import GamepadConfig, SessionConfig, TeleopConfig
 from rigconsole.scan_params import ScanConfig
@@ -376,6 +377,10 @@ class VideoConfig(_Frozen):
     # encode each eye once and send the same packets to every viewer (H.264 only)
     fanout: bool = True
     max_viewers: Annotated[int, Field(ge=1, le=32)] = 8
+    # direct peers per role (within max_viewers); one more is refused with 409 viewer_cap
+    max_viewers_per_role: dict[Role, Annotated[int, Field(ge=0, le=32)]] = DEFAULT_DIRECT_CAPS
+    # supervisors (and optionally the operator) through a Janus SFU (janus_config.py)
+    janus: JanusConfig = JanusConfig()
     # frames a slow viewer may fall behind before it skips to the next keyframe
     viewer_queue_frames: Annotated[int, Field(ge=2, le=120)] = 10
     ice_servers: list[IceServer] = []

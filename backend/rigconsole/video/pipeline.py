@@ -1,7 +1,9 @@
 """The stereo pipeline: one thread reads the camera pair, stamps each eye with the capture
 time (video/barcode.py), encodes each eye once (video/encoder.py) and hands the packets to every
 subscribed viewer. With ``fanout`` off (or VP8) it hands out raw frames instead and each
-viewer's aiortc sender encodes for itself.
+viewer's aiortc sender encodes for itself. While a subscriber of the *low* layer exists (the
+Janus publisher's low tracks, video/janus.py), each eye is also scaled down, stamped again and
+encoded once more at a low bitrate (``video.janus.low_layer``): a bitrate ladder for thin links.
 
 The thread only runs work while someone watches; with no viewer it idles, so an unwatched
 console costs the servo loop nothing. The right eye is encoded on a second thread while the
@@ -24,6 +26,7 @@ from rigconsole.hardware.protocols import StereoCamera, StereoFrame
 from rigconsole.niceness import lower_priority
 from rigconsole.video import barcode
 from rigconsole.video.encoder import RTP_CLOCK_HZ, EyeEncoder, to_video_frame
+from rigconsole.video.layers import LowLayerEncoder
 
 log = logging.getLogger(__name__)
 STATS_WINDOW_S = 10.0
@@ -57,12 +60,14 @@ class StereoPipeline:
             for _ in (0, 1)
         ]
         self._subscribers: list[Subscriber] = []
+        self._low_subscribers: list[Subscriber] = []
+        self.low = LowLayerEncoder(cfg)
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._keyframe = threading.Event()
         self._pool = ThreadPoolExecutor(
-            max_workers=1, thread_name_prefix="video-encode", initializer=lower_priority
+            max_workers=2, thread_name_prefix="video-encode", initializer=lower_priority
         )
         self._produced: collections.deque[_Produced] = collections.deque()
         self._t0_s = time.time()
@@ -73,19 +78,24 @@ class StereoPipeline:
         self._thread.start()
 
     # ---- viewers -----------------------------------------------------------------------------
-    def subscribe(self, sub: Subscriber) -> None:
+    def subscribe(self, sub: Subscriber, *, low: bool = False) -> None:
+        """``low``: the low-bitrate layer (fan-out only), encoded only while subscribed."""
         with self._lock:
-            self._subscribers = [*self._subscribers, sub]
+            if low:
+                self._low_subscribers = [*self._low_subscribers, sub]
+            else:
+                self._subscribers = [*self._subscribers, sub]
         self._keyframe.set()  # a new viewer starts from a keyframe
         self._wake.set()
 
     def unsubscribe(self, sub: Subscriber) -> None:
         with self._lock:
             self._subscribers = [s for s in self._subscribers if s is not sub]
+            self._low_subscribers = [s for s in self._low_subscribers if s is not sub]
 
     @property
     def subscriber_count(self) -> int:
-        return len(self._subscribers)
+        return len(self._subscribers) + len(self._low_subscribers)
 
     def request_keyframe(self) -> None:
         self._keyframe.set()
@@ -105,18 +115,18 @@ class StereoPipeline:
     def _run(self) -> None:
         lower_priority()
         while not self._stop.is_set():
-            subs = self._subscribers
-            if not subs:
+            subs, low_subs = self._subscribers, self._low_subscribers
+            if not subs and not low_subs:
                 self._wake.wait(0.5)
                 self._wake.clear()
                 continue
             try:
-                self._one_pair(subs)
+                self._one_pair(subs, low_subs if self.fanout else [])
             except Exception:  # a bad frame must not end the stream for good
                 log.exception("video pipeline step failed")
                 time.sleep(0.1)
 
-    def _one_pair(self, subs: list[Subscriber]) -> None:
+    def _one_pair(self, subs: list[Subscriber], low_subs: list[Subscriber]) -> None:
         width, height = VIDEO_PRESETS[self.preset]
         frame = self.source.read(width, height)
         self.signal = frame.signal
@@ -127,22 +137,27 @@ class StereoPipeline:
             barcode.draw(img, barcode.Stamp.at(frame.t_capture_s, self.counter, eye))
         pts = int((frame.t_capture_s - self._t0_s) * RTP_CLOCK_HZ)
         t_enc = time.perf_counter()
+        keyframe = self._keyframe.is_set()
+        self._keyframe.clear()
+        if low_subs:
+            stamps = [barcode.Stamp.at(frame.t_capture_s, self.counter, eye) for eye in (0, 1)]
+            low = self._pool.submit(self.low.encode, frame, stamps, pts, keyframe)
         if self.fanout:
-            items, sizes, keys = self._encode_pair(frame, pts)
+            items, sizes, keys = self._encode_pair(frame, pts, keyframe)
         else:
             items = [[to_video_frame(img, pts)] for img in (frame.left, frame.right)]
             sizes, keys = [0, 0], [False, False]
         encode_s = time.perf_counter() - t_enc
-        for sub in subs:
-            for eye in (0, 1):
-                for item in items[eye]:
-                    sub.deliver(eye, item, keys[eye])
+        _deliver(subs, items, keys)
+        if low_subs:
+            low_items = low.result()
+            _deliver(low_subs, low_items, [any(p.is_keyframe for p in e) for e in low_items])
         self._record(_Produced(time.monotonic(), sum(sizes) / 2, encode_s))
 
-    def _encode_pair(self, frame: StereoFrame, pts: int) -> tuple[list[Any], list[int], list[bool]]:
+    def _encode_pair(
+        self, frame: StereoFrame, pts: int, keyframe: bool
+    ) -> tuple[list[Any], list[int], list[bool]]:
         rate = {str(k): v for k, v in self.cfg.bitrate_bps.items()}[self.preset]
-        keyframe = self._keyframe.is_set()
-        self._keyframe.clear()
         for enc in self.encoders:
             enc.bitrate_bps = rate
         right = self._pool.submit(self.encoders[1].encode, frame.right, pts, keyframe)
@@ -168,6 +183,7 @@ class StereoPipeline:
             "preset": self.preset,
             "fanout": self.fanout,
             "viewers": self.subscriber_count,
+            "low_layer_subscribers": len(self._low_subscribers),
             "signal": self.signal,
         }
         if len(items) < 2:
@@ -186,3 +202,10 @@ class StereoPipeline:
             else None,
             "encode_ms": round(1000 * sum(i.encode_s for i in items) / len(items), 2),
         }
+
+
+def _deliver(subs: list[Subscriber], items: list[list[Any]], keys: list[bool]) -> None:
+    for sub in subs:
+        for eye in (0, 1):
+            for item in items[eye]:
+                sub.deliver(eye, item, keys[eye])

@@ -17,7 +17,7 @@ from typing import Any
 
 import httpx
 import numpy as np
-from aiortc import RTCPeerConnection, RTCSessionDescription
+from aiortc import RTCConfiguration, RTCPeerConnection, RTCSessionDescription
 from aiortc.mediastreams import MediaStreamError, MediaStreamTrack
 
 from rigconsole.video import barcode
@@ -63,20 +63,48 @@ class StereoReceiver:
     frames: list[Received] = field(default_factory=list)
     undecoded: int = 0
     peer_id: int | None = None
+    # "janus": subscribe through the console's Janus relay (POST /api/janus/subscribe; Janus
+    # offers, this receiver answers) instead of a direct peer; ``layer`` picks the ladder rung
+    route: str = "direct"
+    layer: str = "high"
 
     def __post_init__(self) -> None:
-        self.pc = RTCPeerConnection()
+        self.pc = RTCPeerConnection(RTCConfiguration(iceServers=[]))
         self.sinks: list[_CountingSink] = []
         self._tasks: list[asyncio.Task[None]] = []
 
     async def start(self, timeout_s: float = 15.0) -> None:
-        for _ in range(2):
-            self.pc.addTransceiver("video", direction="recvonly")
-
         @self.pc.on("track")
         def on_track(track: MediaStreamTrack) -> None:
             self._tasks.append(asyncio.ensure_future(self._consume(track)))
 
+        if self.route == "janus":
+            await self._start_janus(timeout_s)
+        else:
+            await self._start_direct(timeout_s)
+        if not self.decode:
+            for t in self.pc.getTransceivers():
+                receiver: Any = t.receiver  # its decoder queue is private: swapped on purpose
+                sink = _CountingSink(receiver._RTCRtpReceiver__decoder_queue)
+                receiver._RTCRtpReceiver__decoder_queue = sink
+                self.sinks.append(sink)
+
+    async def _start_janus(self, timeout_s: float) -> None:
+        auth = {"Authorization": f"Bearer {self.token}"}
+        async with httpx.AsyncClient(base_url=self.base_url, timeout=timeout_s) as http:
+            r = await http.post("/api/janus/subscribe", json={"layer": self.layer}, headers=auth)
+            r.raise_for_status()
+            offer = r.json()
+            self.peer_id = int(offer["id"])
+            await self.pc.setRemoteDescription(RTCSessionDescription(offer["sdp"], "offer"))
+            await self.pc.setLocalDescription(await self.pc.createAnswer())
+            body = {"type": "answer", "sdp": self.pc.localDescription.sdp}
+            path = f"/api/janus/subscriptions/{self.peer_id}/answer"
+            (await http.post(path, json=body, headers=auth)).raise_for_status()
+
+    async def _start_direct(self, timeout_s: float) -> None:
+        for _ in range(2):
+            self.pc.addTransceiver("video", direction="recvonly")
         await self.pc.setLocalDescription(await self.pc.createOffer())
         body: dict[str, Any] = {"sdp": self.pc.localDescription.sdp, "type": "offer"}
         if self.preset is not None:
@@ -89,12 +117,6 @@ class StereoReceiver:
         answer = r.json()
         self.peer_id = int(answer["id"])
         await self.pc.setRemoteDescription(RTCSessionDescription(answer["sdp"], answer["type"]))
-        if not self.decode:
-            for t in self.pc.getTransceivers():
-                receiver: Any = t.receiver  # its decoder queue is private: swapped on purpose
-                sink = _CountingSink(receiver._RTCRtpReceiver__decoder_queue)
-                receiver._RTCRtpReceiver__decoder_queue = sink
-                self.sinks.append(sink)
 
     async def _consume(self, track: MediaStreamTrack) -> None:
         with contextlib.suppress(MediaStreamError, asyncio.CancelledError):

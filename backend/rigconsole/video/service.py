@@ -29,9 +29,10 @@ from aiortc import RTCConfiguration, RTCIceServer, RTCPeerConnection, RTCSession
 from aiortc.rtcrtpsender import RTCRtpSender
 
 from rigconsole.config import VIDEO_PRESETS, ConsoleConfig, VideoConfig
-from rigconsole.errors import BadRequest, Conflict
+from rigconsole.errors import BadRequest, Conflict, Refused
 from rigconsole.hardware.protocols import StereoCamera
 from rigconsole.video import patches
+from rigconsole.video.janus import JanusRelay
 from rigconsole.video.pipeline import StereoPipeline
 from rigconsole.video.sources import SimScene, build_stereo_camera
 from rigconsole.video.tracks import Viewer
@@ -39,6 +40,7 @@ from rigconsole.video.tracks import Viewer
 log = logging.getLogger(__name__)
 CONNECT_TIMEOUT_S = 20.0
 CLIENT_STATS_MAX_AGE_S = 10.0
+ROLES = ("operator", "supervisor")
 
 
 @dataclass
@@ -68,6 +70,35 @@ class VideoService:
         self._tasks: set[asyncio.Task[None]] = set()
         self._closed = False
         self.loop: asyncio.AbstractEventLoop | None = None  # the loop the peers live on
+        # supervisors through Janus when configured (video/janus.py); None: direct peers only
+        self.janus = (
+            JanusRelay(cfg, self.pipeline, lambda: next(self._ids)) if cfg.janus.servers else None
+        )
+
+    def start(self) -> None:
+        """On the event loop: connect the Janus publishers (they retry while unreachable)."""
+        self.loop = asyncio.get_running_loop()
+        if self.janus is not None:
+            self.janus.start()
+
+    def route_for(self, role: str) -> str:
+        """How a page of ``role`` should watch now: ``janus`` or ``direct``."""
+        if self.janus is None or not self.janus.up:
+            return "direct"
+        if role == "operator" and self.cfg.janus.operator_route == "direct":
+            return "direct"
+        return "janus"
+
+    def _admit_direct(self, role: str) -> None:
+        cap = self.cfg.max_viewers_per_role[role]  # type: ignore[index]
+        watching = sum(1 for p in self.peers.values() if p.role == role)
+        if watching >= cap:
+            why = "" if self.janus is None else f"; Janus: {self._janus_notice()}"
+            raise Refused(
+                "viewer_cap",
+                f"{watching} {role} viewers already watch through direct peers; at most {cap} "
+                f"(video.max_viewers_per_role){why}",
+            )
 
     # ---- signaling ---------------------------------------------------------------------------
     async def answer(self, sdp: str, role: str, preset: str | None = None) -> dict[str, Any]:
@@ -76,6 +107,7 @@ class VideoService:
             raise Conflict("video is shutting down")
         if len(self.peers) >= self.cfg.max_viewers:
             raise Conflict(f"{len(self.peers)} viewers already watch (video.max_viewers)")
+        self._admit_direct(role)
         if preset is not None and role == "operator":
             self.set_preset(preset)
         loop = self.loop = asyncio.get_running_loop()
@@ -183,6 +215,8 @@ class VideoService:
 
     def report_client(self, peer_id: int, stats: dict[str, Any]) -> None:
         peer = self.peers.get(peer_id)
+        if peer is None and self.janus is not None and self.janus.report_client(peer_id, stats):
+            return
         if peer is None:
             raise Conflict(f"no video peer {peer_id} (closed or never opened)")
         peer.client_stats, peer.client_stats_t_s = stats, time.monotonic()
@@ -202,6 +236,8 @@ class VideoService:
             }
             for p in list(self.peers.values())
         ]
+        if self.janus is not None:
+            clients += self.janus.clients(CLIENT_STATS_MAX_AGE_S)
         latencies = [c["latency_ms"] for c in clients if c.get("latency_ms") is not None]
         return {
             "enabled": True,
@@ -211,10 +247,37 @@ class VideoService:
             **self.pipeline.stats(),
             "latency_ms": min(latencies) if latencies else None,
             "clients": clients,
+            "audience": self._audience(),
+            "janus": self.janus.stats() if self.janus is not None else {"configured": False},
+            "notice": self._janus_notice(),
         }
+
+    def _audience(self) -> dict[str, Any]:
+        """Who watches, by route and role (the page shows it)."""
+        direct = {r: sum(1 for p in self.peers.values() if p.role == r) for r in ROLES}
+        janus = {r: self.janus.count(r) if self.janus else 0 for r in ROLES}
+        return {
+            "watching": sum(direct.values()) + sum(janus.values()),
+            "direct": direct,
+            "janus": janus,
+            "route": {r: self.route_for(r) for r in ROLES},
+            "max_direct": dict(self.cfg.max_viewers_per_role),
+        }
+
+    def _janus_notice(self) -> str | None:
+        """Why supervisors watch through direct peers, or None when Janus carries them."""
+        cap = self.cfg.max_viewers_per_role["supervisor"]
+        if self.janus is None:
+            return None  # not configured: direct is the design, nothing to warn about
+        if self.janus.up:
+            return None
+        reasons = "; ".join(str(link.reason) for link in self.janus.links)
+        return f"Janus unreachable ({reasons}): direct peers, at most {cap} supervisors"
 
     async def close(self) -> None:
         self._closed = True
+        if self.janus is not None:
+            await self.janus.close()
         for peer_id in list(self.peers):
             await self.close_peer(peer_id)
         for task in list(self._tasks):
@@ -228,4 +291,6 @@ class VideoService:
 async def start_video(cfg: ConsoleConfig, sim: SimScene | None) -> VideoService:
     """Build the configured stereo camera and the video service (idle until a viewer comes)."""
     source = await asyncio.to_thread(build_stereo_camera, cfg, sim)
-    return VideoService(cfg.video, source)
+    service = VideoService(cfg.video, source)
+    service.start()
+    return service

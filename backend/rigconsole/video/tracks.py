@@ -74,8 +74,12 @@ class EyeTrack(MediaStreamTrack):
 class Viewer:
     """One peer's left/right tracks, subscribed to the pipeline while live."""
 
-    def __init__(self, pipeline: StereoPipeline, loop: asyncio.AbstractEventLoop) -> None:
+    def __init__(
+        self, pipeline: StereoPipeline, loop: asyncio.AbstractEventLoop, *, low: bool = False
+    ) -> None:
+        """``low``: fed the low-bitrate layer (the Janus publisher's second pair of tracks)."""
         self.pipeline = pipeline
+        self.low = low
         self._loop = loop
         qf = pipeline.cfg.viewer_queue_frames
         self.tracks = [EyeTrack(eye, loop, qf) for eye in (0, 1)]
@@ -87,7 +91,19 @@ class Viewer:
     def start(self) -> None:
         if not self._started and not self._closed:
             self._started = True
-            self.pipeline.subscribe(self)
+            self.pipeline.subscribe(self, low=self.low)
+
+    def pause(self) -> None:
+        """Stop being fed (nobody watches this layer); ``start`` resumes at a keyframe."""
+        if self._started and not self._closed:
+            self._started = False
+            self.pipeline.unsubscribe(self)
+            for track in self.tracks:
+                track.waiting_for_keyframe = True
+
+    @property
+    def feeding(self) -> bool:
+        return self._started and not self._closed
 
     def deliver(self, eye: int, item: Any, keyframe: bool) -> None:
         """Pipeline thread -> this viewer's loop."""
