@@ -245,8 +245,10 @@ async function setupViz() {
 
 async function setupVideo() {
   try {
-    const mod = await import("./video.js");
-    await mod.startVideo({ container: $("video-area"), onStats: (st) => { ui.video = st; } });
+    // through Janus when the console says so (supervisors), else the console's own peer
+    const mod = await import("./janus_view.js");
+    await mod.startAudienceVideo({ container: $("video-area"), onStats: (st) => { ui.video = st; } });
+    mod.mountAudience($("video-area"));
   } catch (e) {
     const note = document.createElement("div");
     note.className = "placeholder";

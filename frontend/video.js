@@ -162,7 +162,28 @@ function toolbar(container, handle, xrAvailable) {
   return { view, preset };
 }
 
-export async function startVideo({ container, onStats, view = "sbs", preset = null } = {}) {
+// the console's own peer: the page offers two recvonly m-lines, the console answers
+async function offerDirect(pc, { preset }) {
+  await pc.setLocalDescription(await pc.createOffer());
+  await new Promise((resolve) => {
+    if (pc.iceGatheringState === "complete") return resolve();
+    const t = setTimeout(resolve, 1000);
+    pc.addEventListener("icegatheringstatechange", () => {
+      if (pc.iceGatheringState === "complete") { clearTimeout(t); resolve(); }
+    });
+  });
+  const body = { sdp: pc.localDescription.sdp, type: "offer" };
+  if (preset) body.preset = preset;
+  const r = await fetch("/api/webrtc/offer", { method: "POST", headers: JSON_HEADERS, body: JSON.stringify(body) });
+  if (!r.ok) throw new Error(`offer refused: ${r.status} ${await r.text()}`);
+  const answer = await r.json();
+  await pc.setRemoteDescription({ type: answer.type, sdp: answer.sdp });
+  return answer;
+}
+
+// `signal(pc, {preset, eyeMids})`: another signaling path (frontend/janus_view.js: Janus
+// offers, the page answers); it fills eyeMids [left mid, right mid] and returns {id, preset, stop?}
+export async function startVideo({ container, onStats, view = "sbs", preset = null, signal = null } = {}) {
   const info = await fetch("/api/video").then((r) => (r.ok ? r.json() : null));
   if (!info) throw new Error("video is not available");
   const pc = new RTCPeerConnection({ iceServers: info.ice_servers || [] });
@@ -182,9 +203,11 @@ export async function startVideo({ container, onStats, view = "sbs", preset = nu
   const lat = [], counts = [0, 0], history = [];
   let stopped = false, xr = null, peerId = null, lastBytes = 0, lastDecoded = [0, 0], lastT = performance.now();
 
-  const transceivers = [0, 1].map(() => pc.addTransceiver("video", { direction: "recvonly" }));
+  const eyeMids = [null, null];
+  const transceivers = signal ? [] : [0, 1].map(() => pc.addTransceiver("video", { direction: "recvonly" }));
+  const eyeOf = (t) => (transceivers.includes(t) ? transceivers.indexOf(t) : eyeMids.indexOf(t.mid));
   pc.ontrack = (ev) => {
-    const eye = transceivers.indexOf(ev.transceiver);
+    const eye = eyeOf(ev.transceiver);
     if (eye < 0) return;
     try { ev.receiver.jitterBufferTarget = 0; ev.receiver.playoutDelayHint = 0; } catch { /* older */ }
     videos[eye].srcObject = new MediaStream([ev.track]);
@@ -201,21 +224,11 @@ export async function startVideo({ container, onStats, view = "sbs", preset = nu
     videos[eye].requestVideoFrameCallback?.(onFrame);
   };
 
-  await pc.setLocalDescription(await pc.createOffer());
-  await new Promise((resolve) => {
-    if (pc.iceGatheringState === "complete") return resolve();
-    const t = setTimeout(resolve, 1000);
-    pc.addEventListener("icegatheringstatechange", () => {
-      if (pc.iceGatheringState === "complete") { clearTimeout(t); resolve(); }
-    });
-  });
-  const body = { sdp: pc.localDescription.sdp, type: "offer" };
-  if (preset) body.preset = preset;
-  const r = await fetch("/api/webrtc/offer", { method: "POST", headers: JSON_HEADERS, body: JSON.stringify(body) });
-  if (!r.ok) throw new Error(`offer refused: ${r.status} ${await r.text()}`);
-  const answer = await r.json();
+  let answer;
+  try {
+    answer = await (signal || offerDirect)(pc, { preset, eyeMids });
+  } catch (e) { pc.close(); throw e; }
   peerId = answer.id;
-  await pc.setRemoteDescription({ type: answer.type, sdp: answer.sdp });
 
   const handle = {
     view, preset: answer.preset, pc, videos, canvas,
@@ -238,6 +251,7 @@ export async function startVideo({ container, onStats, view = "sbs", preset = nu
     stop() {
       stopped = true;
       clearInterval(timer);
+      answer.stop?.();
       xr?.end().catch(() => {});
       pc.close();
       container.replaceChildren();
@@ -261,7 +275,8 @@ export async function startVideo({ container, onStats, view = "sbs", preset = nu
     report?.forEach((s) => {
       if (s.type === "inbound-rtp" && s.kind === "video") {
         bytes += s.bytesReceived || 0;
-        const eye = transceivers.findIndex((t) => t.receiver.track?.id === s.trackIdentifier || t.mid === s.mid);
+        const t = pc.getTransceivers().find((x) => x.receiver.track?.id === s.trackIdentifier || x.mid === s.mid);
+        const eye = t ? eyeOf(t) : -1;
         if (eye >= 0) decoded[eye] = s.framesDecoded || 0;
       }
     });

@@ -10,6 +10,12 @@ if [ ! -x /usr/bin/chromium ]; then
   export DEBIAN_FRONTEND=noninteractive
   apt-get update -q && apt-get install -y -q chromium
 fi
+# video through Janus (tests/integration/test_janus_video.py) runs Debian's Janus on loopback
+# and compiles a 15-line LD_PRELOAD shim with cc (bench/janus_proc.py: Janus skips loopback)
+if [ ! -x /usr/bin/janus ] || ! command -v cc >/dev/null; then
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -q && apt-get install -y -q janus gcc libc6-dev
+fi
 echo "== ruff"
 ruff check backend tests
 ruff format --check backend tests

@@ -25,6 +25,7 @@ from rigconsole.api.errors import install_error_handlers
 from rigconsole.api.gate import AuthGate, OriginPolicy, principal_of
 from rigconsole.api.limits import IMPORT_PATH, BodySizeLimit, RateLimiter
 from rigconsole.api.openapi import document_errors
+from rigconsole.api.routes import directory as directory_routes
 from rigconsole.api.routes import events as events_routes
 from rigconsole.api.routes import guard, ptu, robot, state
 from rigconsole.api.routes import janus as janus_routes
@@ -156,7 +157,7 @@ def create_app(
     app.include_router(plans_routes.router, prefix="/api")
     app.include_router(session_routes.router, prefix="/api")  # login, logout, tickets
     for module in (state, robot, ptu, guard, events_routes, scans_routes, video_routes,
-                   janus_routes):  # fmt: skip
+                   janus_routes, directory_routes):  # fmt: skip
         app.include_router(module.router, prefix="/api")
     app.state.viz = None
     app.state.video = None

@@ -15,7 +15,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from rigconsole.janus_config import DEFAULT_DIRECT_CAPS, JanusConfig, Role
+from rigconsole.janus_config import DEFAULT_DIRECT_CAPS, DirectoryConfig, JanusConfig, Role
 from rigconsole.limits_config import LimitsConfig
 from rigconsole.operator_config import GamepadConfig, SessionConfig, TeleopConfig
 from rigconsole.scan_params import ScanConfig
@@ -435,6 +435,7 @@ class ConsoleConfig(_Frozen):
     gamepad: GamepadConfig  # config/gamepad.toml
     sessions: SessionConfig = SessionConfig()  # config/sessions.toml
     limits: LimitsConfig = LimitsConfig()  # config/limits.toml
+    directory: DirectoryConfig = DirectoryConfig()  # the rigs a directory page lists
 
     @model_validator(mode="after")
     def _guard_off_only_in_simulation(self) -> ConsoleConfig:

@@ -74,3 +74,19 @@ class JanusConfig(_Frozen):
 
 
 DEFAULT_DIRECT_CAPS: dict[Role, int] = {"operator": 4, "supervisor": 8}
+
+
+class RigLink(_Frozen):
+    """One rig's console in the directory (one console per rig; README "Past one machine")."""
+
+    name: Annotated[str, Field(min_length=1, max_length=80)]
+    url: Annotated[str, Field(pattern=r"^https?://[^\s]+$", max_length=500)]
+    note: Annotated[str, Field(max_length=200)] = ""
+
+
+class DirectoryConfig(_Frozen):
+    """``[directory]``: the rigs a directory page lists (``/static/rigs.html``, GET
+    /api/directory). Empty: this console lists only itself."""
+
+    name: Annotated[str, Field(min_length=1, max_length=80)] = "this rig"
+    rigs: list[RigLink] = []

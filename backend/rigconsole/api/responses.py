@@ -126,6 +126,7 @@ class ScanDeleted(BaseModel):
 # ---- video and the console page -------------------------------------------------------------
 class VideoInfo(VideoStats):
     ice_servers: list[IceServer] = Field(description="STUN/TURN servers a page should use")
+    route: str = Field("direct", description="how the caller should watch now: janus or direct")
 
 
 class PtuLimitsOut(BaseModel):

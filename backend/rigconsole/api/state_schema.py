@@ -135,6 +135,43 @@ class VideoClient(_Out):
     fps_min: float | None = None
     latency_ms: float | None = None
     mbps: float | None = None
+    route: str = Field("direct", description="direct (the console's own peer) or janus")
+    layer: str | None = Field(None, description="through Janus: high, or low (thin links)")
+
+
+class VideoAudience(_Out):
+    """Who watches (video/service.py): the supervisor page shows it."""
+
+    watching: int = Field(description="viewers now, every route and role")
+    direct: dict[str, int] = Field(description="direct peers per role")
+    janus: dict[str, int] = Field(description="viewers through Janus per role")
+    route: dict[str, str] = Field(description="how each role's pages watch now: janus or direct")
+    max_direct: dict[str, int] = Field(description="direct peers allowed per role")
+
+
+class JanusServerState(_Out):
+    index: int
+    state: str = Field(description="up, connecting or down")
+    reason: str | None = Field(description="why it is down, or null")
+    room: int
+    feed: int | None = Field(description="the console's publisher id in the room")
+    layers: list[str]
+    watching: dict[str, int] = Field(description="viewers per layer through this server")
+    upstream_tracks: dict[str, int] = Field(
+        description="tracks the console sends this server per eye (one per layer)"
+    )
+    connects: int
+
+
+class JanusState(_Out):
+    """Video through Janus (video/janus.py); never its address or secrets."""
+
+    configured: bool
+    up: bool = False
+    operator_route: str | None = None
+    servers: list[JanusServerState] = []
+    viewers: dict[str, int] = {}
+    max_viewers: dict[str, int] = {}
 
 
 class VideoStats(_Out):
@@ -152,6 +189,12 @@ class VideoStats(_Out):
     encode_ms: float | None
     latency_ms: float | None
     clients: list[VideoClient]
+    low_layer_subscribers: int = 0
+    audience: VideoAudience | None = None
+    janus: JanusState | None = None
+    notice: str | None = Field(
+        None, description="why supervisors watch through direct peers when Janus is configured"
+    )
 
 
 class LoopState(_Out):

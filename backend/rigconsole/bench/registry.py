@@ -77,7 +77,14 @@ def _soak(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str
     return run(quick=quick, argv=argv)
 
 
+def _audience(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str, Any]]:
+    from rigconsole.bench.audience import run
+
+    return run(quick=quick, argv=argv)
+
+
 BENCHES["load"] = _load
 BENCHES["soak"] = _soak
+BENCHES["audience"] = _audience
 # benches with options of their own beyond --quick (see their ``--help``)
-WITH_OPTIONS = frozenset({"load", "soak"})
+WITH_OPTIONS = frozenset({"load", "soak", "audience"})

@@ -50,6 +50,7 @@ class ServerOptions:
     video: bool = True
     viz: bool = True
     extra_env: dict[str, str] = field(default_factory=dict)
+    extra_toml: str = ""  # layered config (e.g. bench audience's Janus server)
 
 
 @dataclass
@@ -148,9 +149,9 @@ def serve(opts: ServerOptions) -> Iterator[Served]:
         tmp = Path(tmp_dir)
         port, viser_port = free_port(), free_port()
         config = None
-        if opts.fast_homing:
+        if opts.fast_homing or opts.extra_toml:
             config = tmp / "bench.toml"
-            config.write_text(FAST_HOMING_TOML)
+            config.write_text((FAST_HOMING_TOML if opts.fast_homing else "") + opts.extra_toml)
         with (tmp / "server.log").open("wb") as log:
             proc = subprocess.Popen(
                 _command(opts, port, config),

@@ -162,3 +162,10 @@ class StereoReceiver:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await task
         await self.pc.close()
+        if self.route == "janus" and self.peer_id is not None:  # Janus would notice, later
+            with contextlib.suppress(httpx.HTTPError):
+                async with httpx.AsyncClient(base_url=self.base_url, timeout=5) as http:
+                    await http.delete(
+                        f"/api/janus/subscriptions/{self.peer_id}",
+                        headers={"Authorization": f"Bearer {self.token}"},
+                    )

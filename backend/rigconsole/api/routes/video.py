@@ -64,12 +64,13 @@ async def offer(body: OfferRequest, request: Request, role: ReaderDep) -> dict[s
 
 
 @router.get("/video", response_model=VideoInfo, responses=errors(409))
-def get_video(request: Request, _role: ReaderDep) -> dict[str, Any]:
-    """The stream's live figures (as in ``/api/state``'s ``video``) and the ICE servers a
-    page should use (``video.ice_servers``; empty: host candidates only)."""
+def get_video(request: Request, role: ReaderDep) -> dict[str, Any]:
+    """The stream's live figures (as in ``/api/state``'s ``video``), the ICE servers a
+    page should use (``video.ice_servers``; empty: host candidates only) and how the caller
+    should watch now (``route``: ``janus`` through POST /api/janus/subscribe, or ``direct``)."""
     video = _video(request)
     servers = [s.model_dump() for s in video.cfg.ice_servers]
-    return {**video.stats(), "ice_servers": servers}
+    return {**video.stats(), "ice_servers": servers, "route": video.route_for(role.value)}
 
 
 @router.put("/video/preset", response_model=VideoStats, responses=errors(409))
