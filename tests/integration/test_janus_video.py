@@ -104,8 +104,9 @@ def test_ten_janus_subscribers_get_both_eyes_while_the_console_sends_one_upstrea
     assert "error" not in report and report["errors"] == [], report
     subs = report["subscribers"]
     assert len(subs) == 10 and all(min(s["frames_per_eye"]) >= 10 for s in subs), subs
-    for sub, size in ((subs[0], [800, 600]), (subs[1], [512, 384])):
-        assert sub["eyes_seen"] == [0, 1] and sub["sizes"] == [size]
+    for sub, size in ((subs[0], (800, 600)), (subs[1], (512, 384))):
+        assert sub["eyes_seen"] == [0, 1] and [tuple(s) for s in sub["sizes"]] == [size]
+        assert sub["latencies_ms"] and min(sub["latencies_ms"]) >= 0  # stamps read, in order
     # the audience is counted, and it costs the console nothing per viewer: one publisher in
     # the room, one track per eye per layer, no direct peer, the same two pipeline consumers
     seen = report["video"]

@@ -65,7 +65,8 @@ async def _run(plan: WatchPlan, ready: Any = None) -> dict[str, Any]:
     if ready is not None:
         ready.set()  # the window starts: the parent samples CPU over it
     counts0, t0 = [_counts(rx) for rx in live], time.monotonic()
-    lat_from = [len(rx.frames) for rx in live]
+    # latencies over the window; with no window, every frame's
+    lat_from = [len(rx.frames) if plan.window_s > 0 else 0 for rx in live]
     await asyncio.sleep(plan.window_s)
     span = max(time.monotonic() - t0, 1e-6)
     counts1 = [_counts(rx) for rx in live]

@@ -110,7 +110,10 @@ class JanusRelay:
         if session is None or link.feed is None:
             raise Refused("janus_unavailable", "the Janus server went down")
         sub_id = self._next_id()
-        handle = await session.attach(lambda event: self._on_event(sub_id, event))
+        try:
+            handle = await session.attach(lambda event: self._on_event(sub_id, event))
+        except JanusError as exc:
+            raise Refused("janus_unavailable", f"janus refused the subscription: {exc}") from exc
         mids = link.mids[layer]
         streams = [{"feed": link.feed, "mid": mid} for mid in mids]
         body = {"request": "join", "ptype": "subscriber", "room": link.server.room}
