@@ -22,10 +22,14 @@ from rigconsole.video.receiver import StereoReceiver
 from support.app import OP, OPERATOR, SUP, SUPERVISOR, settings
 from support.browser import live_server
 
-pytestmark = pytest.mark.skipif(
-    janus_binary() is None,
-    reason="janus is not installed (tools/test.sh installs Debian's janus: apt-get install janus)",
-)
+# a real Janus, a console and ten subscribers on two shared cores: generous, never tight
+pytestmark = [
+    pytest.mark.timeout(600),
+    pytest.mark.skipif(
+        janus_binary() is None,
+        reason="janus is not installed (tools/test.sh installs it: apt-get install janus)",
+    ),
+]
 SUPERVISOR_CAP = 14  # 10 aiortc + 1 Chromium + the cap test's own
 
 
@@ -97,8 +101,9 @@ def test_ten_janus_subscribers_get_both_eyes_while_the_console_sends_one_upstrea
     # ten subscribers in a process of their own, half on each layer; the first two decode and
     # read the capture stamps, the others count whole encoded frames per eye
     layers = ["high", "low"] * 5
-    proc, out, _ = watch_in_process(WatchPlan(url, SUPERVISOR, "janus", layers, decoding=2))
-    report = out.get(timeout=240)
+    plan = WatchPlan(url, SUPERVISOR, "janus", layers, decoding=2, timeout_s=240)
+    proc, out, _ = watch_in_process(plan)
+    report = out.get(timeout=400)
     proc.join(timeout=30)
     participants = _run(_participants(janus))
     assert "error" not in report and report["errors"] == [], report
