@@ -57,6 +57,8 @@ export async function startAudienceVideo({ container, onStats, layer = "high", v
   if (info.route === "janus") {
     try {
       const handle = await startVideo({ container, onStats, view, signal: janusSignal(layer, info.preset) });
+      // leaving the page ends the subscription at once (else Janus notices when ICE times out)
+      addEventListener("pagehide", () => handle.stop(), { once: true });
       container.dataset.route = "janus";
       container.dataset.layer = layer;
       return handle;

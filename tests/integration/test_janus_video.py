@@ -211,7 +211,10 @@ def test_supervisor_page_plays_both_eyes_through_janus_and_shows_the_audience(ri
         )
         text = page.inner_text("#video-audience")
         assert "watching" in text and "Janus 1" in text
-    _wait(lambda: _video(url)["audience"]["janus"]["supervisor"] == 0, 30, "page not counted out")
+        page.goto("about:blank")  # leaving the page ends its subscription
+        _wait(
+            lambda: _video(url)["audience"]["janus"]["supervisor"] == 0, 30, "page not counted out"
+        )
 
 
 def test_janus_gone_the_console_says_so_and_serves_direct_peers(rig: Any) -> None:
