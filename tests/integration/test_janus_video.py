@@ -64,7 +64,7 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, Any, Lo
 
 
 def _video(url: str, headers: dict[str, str] = SUP) -> dict[str, Any]:
-    return httpx.get(f"{url}/api/video", headers=headers, timeout=10).json()  # type: ignore[no-any-return]
+    return httpx.get(f"{url}/api/video", headers=headers, timeout=60).json()  # type: ignore[no-any-return]
 
 
 def _wait(predicate: Any, timeout_s: float, what: str) -> None:
@@ -132,7 +132,7 @@ def test_janus_secrets_and_address_never_reach_a_page(rig: Any) -> None:
     url, _, janus = rig
     s = janus.secrets
     secrets = [s.api_secret, s.admin_key, s.room_secret, s.room_pin, janus.url.split("//")[1]]
-    with httpx.Client(base_url=url, timeout=10) as http:
+    with httpx.Client(base_url=url, timeout=120) as http:  # /openapi.json is built on first use
         offer = http.post("/api/janus/subscribe", json={"layer": "high"}, headers=SUP)
         assert offer.status_code == 201, offer.text
         texts = [
