@@ -123,6 +123,8 @@ def summary(rows: dict[str, dict[str, Any]], janus_counts: list[int]) -> dict[st
         rows.get("direct_10", {}).get("console_cpu_frac"),
         rows.get("direct_1", {}).get("console_cpu_frac"),
     )
+    if len(janus_counts) < 2:
+        ratio_j = None  # one audience size: nothing to compare
     p99 = rows.get(hi, {}).get("period_ms_p99")
     return {
         "bench": "audience",
