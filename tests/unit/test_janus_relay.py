@@ -140,3 +140,25 @@ def test_janus_secrets_never_appear_in_a_config_dump() -> None:
 def test_janus_caps_need_both_roles() -> None:
     with pytest.raises(ValueError, match="both roles"):
         JanusConfig(max_viewers={"supervisor": 3})  # type: ignore[dict-item]
+
+
+def test_a_viewer_connected_while_its_answer_is_in_flight_stays_connected() -> None:
+    """Janus's webrtcup can arrive before the answer's request returns; the subscription must
+    then stay "connected" (else the connect deadline would end a watching viewer)."""
+    import asyncio
+
+    relay = _relay(_cfg(), (True, True))
+
+    class _Session:
+        async def message(self, handle: int, body: Any, jsep: Any = None) -> Any:
+            relay._on_event(1, {"janus": "webrtcup", "sender": handle})
+            return {}, None
+
+        async def trickle_done(self, handle: int) -> None:
+            return None
+
+    link = relay.links[0]
+    link.session = _Session()  # type: ignore[assignment]
+    relay.subs[1] = Subscription(1, "supervisor", "supervisor:x", "high", link, 7)
+    asyncio.run(relay.answer(1, "supervisor:x", "v=0"))
+    assert relay.subs[1].state == "connected"

@@ -150,6 +150,8 @@ class JanusRelay:
         session = sub.link.session
         if session is None:
             raise Refused("janus_unavailable", "the Janus server went down")
+        # before the request: Janus's webrtcup may arrive while it is still being answered
+        sub.state = "started"
         try:
             await session.message(
                 sub.handle, {"request": "start"}, jsep={"type": "answer", "sdp": sdp}
@@ -158,7 +160,6 @@ class JanusRelay:
         except JanusError as exc:
             await self.end(sub_id)
             raise BadRequest(f"janus refused the answer: {exc}", field="sdp") from exc
-        sub.state = "started"
 
     def _on_event(self, sub_id: int, event: dict[str, Any]) -> None:
         sub = self.subs.get(sub_id)
