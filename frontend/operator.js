@@ -262,8 +262,10 @@ async function setupViz() {
 
 async function setupVideo() {
   try {
-    const mod = await import("./video.js");
-    ui.videoHandle = await mod.startVideo({ container: $("video-area"), onStats: (st) => { ui.video = st; } });
+    // through Janus when the console says so (supervisors), else the console's own peer
+    const mod = await import("./janus_view.js");
+    ui.videoHandle = await mod.startAudienceVideo({ container: $("video-area"), onStats: (st) => { ui.video = st; } });
+    mod.mountAudience($("video-area"));
     // choosing the WebXR view starts the one session with head tracking
     ui.videoHandle.requestXr = async () => { if (!head.on) await toggleHead(); };
   } catch (e) {

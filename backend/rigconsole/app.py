@@ -25,8 +25,10 @@ from rigconsole.api.errors import install_error_handlers
 from rigconsole.api.gate import AuthGate, OriginPolicy, principal_of
 from rigconsole.api.limits import IMPORT_PATH, BodySizeLimit, RateLimiter
 from rigconsole.api.openapi import document_errors
+from rigconsole.api.routes import directory as directory_routes
 from rigconsole.api.routes import events as events_routes
 from rigconsole.api.routes import guard, ptu, robot, state
+from rigconsole.api.routes import janus as janus_routes
 from rigconsole.api.routes import plans as plans_routes
 from rigconsole.api.routes import recordings as recordings_routes
 from rigconsole.api.routes import scans as scans_routes
@@ -168,7 +170,8 @@ def create_app(
     app.include_router(plans_routes.router, prefix="/api")
     app.include_router(session_routes.router, prefix="/api")  # login, logout, tickets
     app.include_router(recordings_routes.router, prefix="/api")  # URDF, the flight recorder
-    for module in (state, robot, ptu, guard, events_routes, scans_routes, video_routes):
+    for module in (state, robot, ptu, guard, events_routes, scans_routes, video_routes,
+                   janus_routes, directory_routes):  # fmt: skip
         app.include_router(module.router, prefix="/api")
     app.state.viz = None
     app.state.video = None

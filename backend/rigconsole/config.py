@@ -16,6 +16,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from rigconsole.er4u_config import ArmDeviceConfig
+from rigconsole.janus_config import DEFAULT_DIRECT_CAPS, DirectoryConfig, JanusConfig, Role
 from rigconsole.limits_config import LimitsConfig
 from rigconsole.mapping_config import MappingConfig
 from rigconsole.operator_config import GamepadConfig, SessionConfig, TeleopConfig
@@ -399,6 +400,10 @@ class VideoConfig(_Frozen):
     # encode each eye once and send the same packets to every viewer (H.264 only)
     fanout: bool = True
     max_viewers: Annotated[int, Field(ge=1, le=32)] = 8
+    # direct peers per role (within max_viewers); one more is refused with 409 viewer_cap
+    max_viewers_per_role: dict[Role, Annotated[int, Field(ge=0, le=32)]] = DEFAULT_DIRECT_CAPS
+    # supervisors (and optionally the operator) through a Janus SFU (janus_config.py)
+    janus: JanusConfig = JanusConfig()
     # frames a slow viewer may fall behind before it skips to the next keyframe
     viewer_queue_frames: Annotated[int, Field(ge=2, le=120)] = 10
     ice_servers: list[IceServer] = []
@@ -464,6 +469,7 @@ class ConsoleConfig(_Frozen):
     limits: LimitsConfig = LimitsConfig()  # config/limits.toml
     recorder: RecorderConfig = RecorderConfig()  # config/recorder.toml
     mapping: MappingConfig = MappingConfig()  # the live map (mapping_config.py)
+    directory: DirectoryConfig = DirectoryConfig()  # the rigs a directory page lists
 
     @model_validator(mode="after")
     def _guard_off_only_in_simulation(self) -> ConsoleConfig:

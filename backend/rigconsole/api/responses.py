@@ -157,7 +157,7 @@ class IceInfo(BaseModel):
 
 
 class VideoInfo(VideoStats, IceInfo):
-    pass
+    route: str = Field("direct", description="how the caller should watch now: janus or direct")
 
 
 class PtuLimitsOut(BaseModel):

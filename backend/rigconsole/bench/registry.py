@@ -101,8 +101,15 @@ def _recorder(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict
     return run(quick=quick, argv=argv)
 
 
+def _audience(*, quick: bool = False, argv: Sequence[str] = ()) -> Iterator[dict[str, Any]]:
+    from rigconsole.bench.audience import run
+
+    return run(quick=quick, argv=argv)
+
+
 BENCHES["recorder"] = _recorder
 BENCHES["load"] = _load
 BENCHES["soak"] = _soak
+BENCHES["audience"] = _audience
 # benches with options of their own beyond --quick (see their ``--help``)
-WITH_OPTIONS = frozenset({"load", "soak", "recorder"})
+WITH_OPTIONS = frozenset({"load", "soak", "recorder", "audience"})

@@ -78,9 +78,11 @@ def _ice(video: VideoService, who: str) -> dict[str, Any]:
 def get_video(request: Request, role: ReaderDep) -> dict[str, Any]:
     """The stream's live figures (as in ``/api/state``'s ``video``) and the ICE servers a
     page should use: ``video.ice_servers`` plus, with ``video.turn``, a TURN credential minted
-    for this page that lapses at ``ice_expires_s`` (no long-lived TURN password here)."""
+    for this page that lapses at ``ice_expires_s`` (no long-lived TURN password here), and how
+    the caller should watch now (``route``: ``janus`` through POST /api/janus/subscribe, or
+    ``direct``)."""
     video = _video(request)
-    return {**video.stats(), **_ice(video, role.value)}
+    return {**video.stats(), **_ice(video, role.value), "route": video.route_for(role.value)}
 
 
 @router.get("/video/ice", response_model=IceInfo, responses=errors(409))
