@@ -51,7 +51,7 @@ def test_degraded_link_shows_and_a_dropped_link_reconnects_to_the_same_lease(
         assert "DEGRADED" in pill and "loss" in pill and "state" in pill
         assert page.evaluate("window.__console.ui.link.lastRttMs") > 100
         print(f"\ndegraded link shown {shown_s * 1000:.0f} ms after the impairment began")
-        assert shown_s < 2.0  # the 1 s, with room for a loaded 2-core machine
+        assert shown_s < 1.0  # the HUD shows a degraded link within 1 s (641 ms at load 20+)
 
         proxy.down(5.0)  # the link drops for 5 s
         page.wait_for_function("window.__console.ui.connected === false", timeout=5_000)
