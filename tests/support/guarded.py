@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rigconsole.clock import ManualClock
-from rigconsole.collision import CapsuleModel, CollisionWorld, WorldHolder
+from rigconsole.collision import CapsuleModel, CollisionWorld, WorldHolder, WorldSettings
 from rigconsole.collision.scene import StaticScene
 from rigconsole.config import ConsoleConfig, GuardConfig, load_config
 from rigconsole.control.commands import Mode
@@ -82,10 +82,13 @@ def make_guarded(
     capsules = CapsuleModel(cfg.arm, kin)
     pts = np.zeros((0, 3)) if points_m is None else points_m
     infl = map_inflation_m(pts, gcfg) if inflation_m is None else inflation_m
-    holder = WorldHolder(
+    settings = WorldSettings(floor_z_m=gcfg.floor_z_m, horizon_m=gcfg.horizon_m,
+                             scene=scene or StaticScene.EMPTY)  # fmt: skip
+    holder = WorldHolder(  # a rebuilt map keeps the floor and the scene, as in the product
+        settings,
         world=CollisionWorld.build(
             pts, floor_z_m=gcfg.floor_z_m, horizon_m=gcfg.horizon_m, inflation_m=infl, scene=scene
-        )
+        ),
     )
     guard = CollisionGuard(gcfg, capsules, holder, clock)
     events: list[tuple[str, str, dict[str, object]]] = []

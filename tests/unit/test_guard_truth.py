@@ -158,3 +158,18 @@ def test_override_on_a_sampled_map_never_touches_the_true_surface() -> None:
     # without the uncertainty term (the old guard) the same drive goes into the wall
     n = len(_sampled_map(0.05))
     assert _override_at_the_wall(np.zeros(n), 0.05) < 0.0
+
+
+def test_the_truth_benchmark_guards_the_floor_after_every_map_swap() -> None:
+    """The episodes judge the product's guard: a map swapped in (no map, thinned maps) keeps
+    the floor, as the product's WorldHolder does (a holder without settings dropped it)."""
+    from rigconsole.bench.guard_episodes import make_env
+    from rigconsole.bench.guard_truth import use_map
+
+    env = make_env(seed=1)
+    for points in (np.zeros((0, 3)), env.map_points_m[::10]):
+        use_map(env, points)
+        assert env.guard.world.current().floor_z_m == CFG.guard.floor_z_m
+    g = make_guarded(None)
+    g.holder.rebuild(np.zeros((0, 3)))
+    assert g.holder.current().floor_z_m == CFG.guard.floor_z_m

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rigconsole.clock import ManualClock
-from rigconsole.collision import CapsuleModel, CollisionWorld, WorldHolder
+from rigconsole.collision import CapsuleModel, CollisionWorld, WorldHolder, WorldSettings
 from rigconsole.config import ConsoleConfig, load_config
 from rigconsole.control.commands import Mode
 from rigconsole.control.guard import CollisionGuard, GuardStatus
@@ -68,10 +68,12 @@ def make_env(cfg: ConsoleConfig | None = None, seed: int = 0) -> EpisodeEnv:
     pts = pts[pts[:, 2] > 0.005]
     g = cfg.guard
     inflation = map_inflation_m(pts, g)  # the product's per-point uncertainty
+    # the holder's settings keep the floor in every world a map swap builds (use_map)
     holder = WorldHolder(
+        WorldSettings(floor_z_m=g.floor_z_m, horizon_m=g.horizon_m),
         world=CollisionWorld.build(
             pts, floor_z_m=g.floor_z_m, horizon_m=g.horizon_m, inflation_m=inflation
-        )
+        ),
     )
     kin = ArmKinematics(cfg.arm)
     capsules = CapsuleModel(cfg.arm, kin)
