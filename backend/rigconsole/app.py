@@ -30,6 +30,7 @@ from rigconsole.api.routes import guard, ptu, robot, state
 from rigconsole.api.routes import plans as plans_routes
 from rigconsole.api.routes import scans as scans_routes
 from rigconsole.api.routes import session as session_routes
+from rigconsole.api.routes import sim as sim_routes
 from rigconsole.api.routes import video as video_routes
 from rigconsole.api.sessions import SessionStore
 from rigconsole.api.state import build_state
@@ -156,6 +157,9 @@ def create_app(
     app.include_router(session_routes.router, prefix="/api")  # login, logout, tickets
     for module in (state, robot, ptu, guard, events_routes, scans_routes, video_routes):
         app.include_router(module.router, prefix="/api")
+    drivers = (cfg.rig.arm.driver, cfg.rig.ptu.driver, cfg.rig.range.driver)
+    if "sim" in drivers:  # the scenario API for testers exists only on the simulated rig
+        app.include_router(sim_routes.router, prefix="/api")
     app.state.viz = None
     app.state.video = None
     app.include_router(viz_proxy.router)

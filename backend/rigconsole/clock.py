@@ -29,16 +29,29 @@ class MonotonicClock:
 
 
 class ScaledClock:
-    """Simulated time running ``time_scale`` times faster than real time."""
+    """Simulated time running ``time_scale`` times faster than real time. The scale can be
+    changed while it runs (:meth:`set_scale`): simulated time stays continuous."""
 
     def __init__(self, time_scale: float) -> None:
         if time_scale <= 0:
             raise ValueError("time_scale must be positive")
         self.time_scale = time_scale
         self._t0 = time.monotonic()
+        self._offset_s = 0.0
+        self._lock = threading.Lock()
 
     def now(self) -> float:
-        return (time.monotonic() - self._t0) * self.time_scale
+        with self._lock:
+            return self._offset_s + (time.monotonic() - self._t0) * self.time_scale
+
+    def set_scale(self, time_scale: float) -> None:
+        """From now on run ``time_scale`` times faster than real time (no jump in ``now``)."""
+        if time_scale <= 0:
+            raise ValueError("time_scale must be positive")
+        with self._lock:
+            real = time.monotonic()
+            self._offset_s += (real - self._t0) * self.time_scale
+            self._t0, self.time_scale = real, time_scale
 
     def sleep(self, duration_s: float) -> None:
         if duration_s > 0:

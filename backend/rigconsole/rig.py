@@ -29,6 +29,8 @@ from rigconsole.mapping.sensors import Calibration
 from rigconsole.planning.goals import Goal
 from rigconsole.services.planner import PlanService
 from rigconsole.services.scanner import ScanService
+from rigconsole.services.scenario import ScenarioService
+from rigconsole.sim.cameras import CameraFaults
 from rigconsole.sim.world import SimWorld
 from rigconsole.storage.db import EventLog
 from rigconsole.storage.scans import ScanStore
@@ -64,11 +66,14 @@ class RigService:
         self.calibrations = [Calibration(s.table_v, s.table_m) for s in cfg.rig.range.sensors]
         # the simulated world's true geometry, for the 3D view and the simulated cameras
         self.sim_world = SimWorld(cfg.sim.world) if self.simulated else None
-        # scans pace on the devices' clock: simulated time in simulation (sim.time_scale)
-        scale = cfg.sim.time_scale if self.simulated else 1.0
-        scan_clock = MonotonicClock() if scale == 1.0 else ScaledClock(scale)
+        self.camera_faults = CameraFaults()  # simulation: injected by services/scenario.py
+        # scans pace on the devices' clock: simulated time in simulation (sim.time_scale; a
+        # scenario may change it while it runs, services/scenario.py)
+        scan_clock = ScaledClock(cfg.sim.time_scale) if self.simulated else MonotonicClock()
+        self.sim_clock = scan_clock if isinstance(scan_clock, ScaledClock) else None
         self.scanner = ScanService(self, ScanStore(events.db), scan_clock)
         self.plans = PlanService(self)
+        self.scenario = ScenarioService(self) if self.simulated else None  # /api/sim/
         self.viz: PlanView = NullViz()
         self.video: VideoFigures | None = None
 
@@ -93,6 +98,11 @@ class RigService:
     def simulated(self) -> bool:
         rig = self.cfg.rig
         return "sim" in (rig.arm.driver, rig.ptu.driver, rig.range.driver)
+
+    @property
+    def time_scale(self) -> float:
+        """Simulated seconds per real second now (1 on a real rig)."""
+        return self.sim_clock.time_scale if self.sim_clock is not None else 1.0
 
     # ---- state ---------------------------------------------------------------------------
     def state(self) -> CoreState:
@@ -135,7 +145,7 @@ class RigService:
             pan, tilt = state.sim.ptu_true_rad if state.sim is not None else state.ptu.value
             return pose_base_head(self.kin, q, pan, tilt, self.cfg.arm.ptu_mount), q
 
-        return SimScene(world, self.capsules, head_pose)
+        return SimScene(world, self.capsules, head_pose, self.camera_faults)
 
     def set_map(
         self, points_m: F64, map_id: str, inflation_m: F64 | None = None, *, wait: bool = False

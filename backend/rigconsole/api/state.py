@@ -147,7 +147,7 @@ def build_state(rig: RigService) -> RigState:
         sim = SimState(
             true_clearance_m=_num(core.sim.true_clearance_m),
             contacts=core.sim.contacts,
-            time_scale=rig.cfg.sim.time_scale,
+            time_scale=rig.time_scale,
         )
     return RigState(
         robot=robot,

@@ -208,7 +208,8 @@ class ServoLoop:
                 self.arm.send_setpoint(nxt.q_rad)
                 measured = self.arm.read_joints()
             except DeviceError as exc:
-                log.error("arm fault: %s", exc)
+                if prev_status is not ServoStatus.FAULT:  # once, not at 100 Hz
+                    log.error("arm fault: %s", exc)
                 self.arm.stop()
                 nxt = ServoState(state.q_rad, np.zeros(5), ServoStatus.FAULT)
                 measured = state.q_rad

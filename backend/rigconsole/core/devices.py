@@ -77,6 +77,12 @@ class PolledDevices:
             self.on_event("device_fault", str(exc), {"device": reading.name})
         reading.fault = str(exc)
 
+    def power_cycled(self, device: str) -> None:
+        """Simulation reset: the device was switched off and on behind its driver's back.
+        Recorded as its fault, so the poller reconnects (re-initialises) it at its next retry."""
+        reading = self._ptu if device == "ptu" else self._range
+        self._fault(reading, DeviceError(device, "power cycled (simulation reset)"))
+
     def _recovered(self, reading: _Reading, text: str) -> None:
         if reading.fault:
             self.on_event("device_recovered", text, {"device": reading.name})

@@ -92,8 +92,8 @@ def core_main(cfg: ConsoleConfig, conn: Connection) -> None:
     def publish(state: CoreState) -> None:
         writer.write(state.encode())
 
-    scale = cfg.sim.time_scale
-    sim_clock = MonotonicClock() if scale == 1.0 else ScaledClock(scale)
+    # always a ScaledClock: a scenario may change the time scale while it runs
+    sim_clock = ScaledClock(cfg.sim.time_scale)
     devices = build_devices(cfg, sim_clock)
     core = CoreService(
         cfg,

@@ -38,6 +38,7 @@ from rigconsole.control.servo import ServoState, trajectory_index
 from rigconsole.core.arbiter import Action, ArmFlags, MotionArbiter
 from rigconsole.core.devices import PolledDevices
 from rigconsole.core.registry import Devices
+from rigconsole.core.sim_requests import handle_sim
 from rigconsole.core.state import CoreState, PlanRun, SimTruth
 from rigconsole.errors import BadRequest, Refused
 from rigconsole.hardware.errors import DeviceError
@@ -386,18 +387,11 @@ class CoreService:
         return self.polled.ptu_move(pan_rad, tilt_rad)
 
     def sim_request(self, action: str, **kw: Any) -> Any:
-        """Simulation only: test and scenario hooks (fault injection, placing the arm)."""
+        """Simulation only: scenario and test hooks (core/sim_requests.py)."""
         sim = self.devices.sim
         if sim is None:
             raise Refused("not_simulated", "the rig is not simulated")
-        if action == "ptu_silent":  # the PTU stops answering (on=False: it answers again)
-            sim.ptu_emulator.fail_silently(bool(kw["on"]))
-            return None
-        if action == "place":  # the arm is pushed there; the servo takes it as its setpoint
-            sim.arm.place(np.asarray(kw["q_rad"], dtype=np.float64))
-            self.loop.request_resync()
-            return None
-        raise BadRequest(f"unknown simulation request {action!r}")
+        return handle_sim(self, sim, action, kw)
 
 
 def _why(cmd: object) -> str:

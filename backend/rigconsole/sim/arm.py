@@ -13,7 +13,7 @@ import numpy as np
 
 from rigconsole.clock import Clock
 from rigconsole.config import ArmConfig
-from rigconsole.hardware.errors import NotReady
+from rigconsole.hardware.errors import DeviceError, NotReady
 from rigconsole.hardware.protocols import F64
 
 _MAX_SUBSTEP_S = 0.002
@@ -40,6 +40,7 @@ class SimArm:
         self._initialized = False
         self._homed = False
         self._busy: str | None = None
+        self._fault: str | None = None
         self._lock = threading.Lock()
 
     # ---- status --------------------------------------------------------------------------
@@ -55,8 +56,37 @@ class SimArm:
     def busy(self) -> str | None:
         return self._busy
 
+    @property
+    def fault(self) -> str | None:
+        """Simulation: the injected controller fault, if any (:meth:`inject_fault`)."""
+        return self._fault
+
+    def inject_fault(self, reason: str | None) -> None:
+        """Simulation: a controller fault (the arm brakes to rest; setpoints, initializing and
+        homing fail with a DeviceError until it is cleared with None; the encoders still
+        read)."""
+        if reason is not None:
+            self.stop()
+        self._fault = reason
+
+    def power_on(self) -> None:
+        """Simulation: the controller as at power-on: at the start pose, at rest, not
+        initialized, not homed, no fault."""
+        home = np.array(self._cfg.named_poses["home"], dtype=np.float64)
+        with self._lock:
+            self._t = self._clock.now()
+            self._q, self._target, self._qd = home.copy(), home.copy(), np.zeros(5)
+            self._gripper_m = self._gripper_target_m = 0.0
+            self._initialized = self._homed = False
+            self._fault = None
+
+    def _check_fault(self) -> None:
+        if self._fault is not None:
+            raise DeviceError("arm", f"controller fault: {self._fault}")
+
     # ---- sequences -----------------------------------------------------------------------
     def initialize(self) -> None:
+        self._check_fault()
         self._busy = "initializing"
         try:
             self._clock.sleep(self._cfg.initialize_time_s)
@@ -65,6 +95,7 @@ class SimArm:
             self._busy = None
 
     def home(self) -> None:
+        self._check_fault()
         if not self._initialized:
             raise NotReady("arm", "initialize the arm before homing")
         self._busy = "homing"
@@ -82,6 +113,7 @@ class SimArm:
 
     # ---- motion --------------------------------------------------------------------------
     def send_setpoint(self, q_rad: F64) -> F64:
+        self._check_fault()
         sent = np.clip(np.asarray(q_rad, dtype=np.float64), self._q_min, self._q_max)
         with self._lock:
             self._advance()

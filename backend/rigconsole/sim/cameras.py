@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rigconsole.collision import CapsuleModel
+from rigconsole.hardware.cameras import no_signal_frame
 from rigconsole.hardware.protocols import StereoFrame
 from rigconsole.niceness import lower_priority
 from rigconsole.sim.world import SimWorld
@@ -57,6 +58,14 @@ LINK_BGR = [
 ]
 
 HeadPose = Callable[[], tuple[F64, F64]]  # () -> (T_base_head (4, 4), arm q_rad (5,))
+
+
+class CameraFaults:
+    """Simulation: injected camera faults (services/scenario.py). ``lost``: both cameras
+    deliver "NO SIGNAL" frames, as a real pair does when its USB link is gone."""
+
+    def __init__(self) -> None:
+        self.lost = False
 
 
 def _eye_dirs_head(width_px: int, height_px: int, hfov_rad: float) -> F64:
@@ -90,8 +99,10 @@ class SimStereoCamera:
         rate_hz: float,
         render_width_px: int = 128,
         render_max_rate_hz: float = 10.0,
+        faults: CameraFaults | None = None,
     ) -> None:
         self.world = world
+        self.faults = faults or CameraFaults()
         self.capsules = capsules
         self.head_pose = head_pose
         self.baseline_m = baseline_m
@@ -99,15 +110,15 @@ class SimStereoCamera:
         self.period_s = 1.0 / rate_hz
         self.render_width_px = render_width_px
         self.render_min_period_s = 1.0 / render_max_rate_hz
-        kinds = [p.kind for p in world.cfg.primitives]
-        self._prim_bgr = np.array([KIND_BGR[k] for k in kinds] + [(0, 0, 0)], dtype=np.float64)
-        self._is_plane = np.array([k == "plane" for k in kinds] + [False])
+        self._colours_version = -1
+        self._prim_bgr, self._is_plane = self._colours()
         self._dirs: dict[tuple[int, int], F64] = {}
         self._last_read = time.monotonic()
         # the background: the newest rendering (size, (left, right)) and the pose it shows
         self._latest: tuple[tuple[int, int], tuple[U8, U8]] | None = None
         self._rendered_pose: F64 | None = None
         self._rendered_t = -math.inf
+        self._rendered_version = -1
         self._wanted: tuple[F64, tuple[int, int]] | None = None
         self._cond = threading.Condition()
         self._stop = threading.Event()
@@ -121,6 +132,9 @@ class SimStereoCamera:
         if wait_s > 0:
             time.sleep(wait_s)
         self._last_read = time.monotonic()
+        if self.faults.lost:
+            left, right = (no_signal_frame(width_px, height_px, eye) for eye in "LR")
+            return StereoFrame(left, right, time.time(), False)
         T_base_head, q_rad = self.head_pose()
         t_capture_s = time.time()
         background = self._background_for(T_base_head, width_px, height_px)
@@ -155,8 +169,17 @@ class SimStereoCamera:
             self._renderer.start()
         return rendered
 
+    def _colours(self) -> tuple[F64, NDArray[np.bool_]]:
+        """Per primitive (and a last one for "nothing hit"): colour and whether it is a plane,
+        for the world's current version (a scenario may change it)."""
+        cfg, self._colours_version = self.world.cfg, self.world.version
+        kinds = [p.kind for p in cfg.primitives]
+        bgr = np.array([KIND_BGR[k] for k in kinds] + [(0, 0, 0)], dtype=np.float64)
+        return bgr, np.array([k == "plane" for k in kinds] + [False])
+
     def _publish(self, pose: F64, size: tuple[int, int], rendered: tuple[U8, U8]) -> None:
         self._latest, self._rendered_pose = (size, rendered), pose.copy()
+        self._rendered_version = self.world.version
         self._rendered_t = time.monotonic()
         self.background_renders += 1
 
@@ -169,7 +192,9 @@ class SimStereoCamera:
             if wanted is None or latest is None or rendered_pose is None:
                 continue
             pose, size = wanted
-            if size == latest[0] and float(np.max(np.abs(pose - rendered_pose))) <= 1e-4:
+            moved = float(np.max(np.abs(pose - rendered_pose))) > 1e-4
+            same_world = self._rendered_version == self.world.version
+            if size == latest[0] and not moved and same_world:
                 continue
             wait_s = self._rendered_t + self.render_min_period_s - time.monotonic()
             if wait_s > 0 and self._stop.wait(wait_s):
@@ -208,14 +233,18 @@ class SimStereoCamera:
         origin, R = self.eye_pose(T_base_head, eye)
         dirs = dirs_head @ R.T
         origins = np.broadcast_to(origin, dirs.shape)
+        if self._colours_version != self.world.version:
+            self._prim_bgr, self._is_plane = self._colours()
+        bgr, is_plane = self._prim_bgr, self._is_plane
         dist, index = self.world.raycast(origins, dirs, MAX_RANGE_M, return_index=True)
         hit = np.isfinite(dist)
         d = np.where(hit, dist, 0.0)
         points = origin + dirs * d[:, None]
         cells = np.floor(points / CHECKER_M + 0.25)  # off the faces' round coordinates
-        checker = (cells[:, 0] + cells[:, 1] + cells[:, 2] * ~self._is_plane[index]) % 2
+        kind = np.minimum(index, is_plane.size - 1)  # a world swapped meanwhile: clamp
+        checker = (cells[:, 0] + cells[:, 1] + cells[:, 2] * ~is_plane[kind]) % 2
         light = (0.75 + 0.25 * checker) / (1.0 + 0.35 * d)
-        colour = self._prim_bgr[index] * light[:, None]
+        colour = bgr[np.minimum(index, bgr.shape[0] - 1)] * light[:, None]
         sky = SKY_BGR * (0.7 + 0.3 * np.clip(dirs[:, 2], 0, 1))[:, None]
         out = np.where(hit[:, None], colour, sky)
         result: U8 = np.clip(out, 0, 255).astype(np.uint8)

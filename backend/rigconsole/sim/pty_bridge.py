@@ -8,12 +8,15 @@ go in, the device's reply bytes come out (possibly empty). A background thread p
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import select
 import termios
 import threading
 import tty
 from typing import Protocol
+
+log = logging.getLogger(__name__)
 
 
 class ByteEmulator(Protocol):
@@ -27,6 +30,11 @@ class PtyBridge:
 
     def __init__(self, emulator: ByteEmulator, name: str = "device") -> None:
         self.emulator = emulator
+        self.name = name
+        self.port = ""
+        self._open()
+
+    def _open(self) -> None:
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         attrs = termios.tcgetattr(self._slave)
@@ -34,8 +42,21 @@ class PtyBridge:
         termios.tcsetattr(self._slave, termios.TCSANOW, attrs)
         self.port = os.ttyname(self._slave)
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name=f"pty-{name}", daemon=True)
+        self._thread = threading.Thread(target=self._run, name=f"pty-{self.name}", daemon=True)
         self._thread.start()
+
+    @property
+    def plugged(self) -> bool:
+        return not self._stop.is_set()
+
+    def unplug(self) -> None:
+        """Simulation: pull the cable. The pty goes away (a driver holding it gets an error);
+        :meth:`replug` makes a new one at a new ``port`` path."""
+        self.close()
+
+    def replug(self) -> None:
+        if not self.plugged:
+            self._open()
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -51,7 +72,11 @@ class PtyBridge:
                 return
             if not data:
                 continue
-            reply = self.emulator.receive(data)
+            try:
+                reply = self.emulator.receive(data)
+            except Exception:  # a device that crashes answers nothing; the pump lives on
+                log.exception("%s emulator failed on %r", self.name, data[:32])
+                continue
             if reply:
                 with contextlib.suppress(OSError):
                     os.write(self._master, reply)

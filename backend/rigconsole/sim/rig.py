@@ -55,6 +55,11 @@ class SimRig:
         self._true_clearance_m = float("inf")
         self._truth_lock = threading.Lock()
         self._observed_q: F64 | None = None
+        self._observed_world = self.world.version
+        # scenario faults (core/sim_requests.py): a sensor index -> the voltage it is stuck at
+        self.range_stuck_v: dict[int, float] = {}
+        self.range_silent = False
+        self.ptu_fault: str | None = None  # silent, garbled or unplugged
 
     # ---- the IR sensors see the world from the PTU's true pose ----------------------------
     def head_pose(self) -> F64:
@@ -63,8 +68,12 @@ class SimRig:
         return pose_base_head(self.kin, q, pan, tilt, self.cfg.arm.ptu_mount)
 
     def _sensor_voltage(self, channel: int) -> float:
-        for sensor, model in zip(self.cfg.rig.range.sensors, self.sensor_models, strict=True):
+        sensors = zip(self.cfg.rig.range.sensors, self.sensor_models, strict=True)
+        for i, (sensor, model) in enumerate(sensors):
             if sensor.adc_channel == channel:
+                stuck = self.range_stuck_v.get(i)
+                if stuck is not None:
+                    return stuck
                 T = self.head_pose()
                 origin = T[:3, :3] @ np.asarray(sensor.offset_head_m) + T[:3, 3]
                 return model.voltage(origin, T[:3, 0])
@@ -79,10 +88,12 @@ class SimRig:
 
     def observe(self, q_rad: F64) -> None:
         """Called every control tick with the measured joints: counts ticks in contact. The
-        exact clearance is recomputed only when the arm has moved (the world is static)."""
-        if self._observed_q is not None and np.array_equal(q_rad, self._observed_q):
+        exact clearance is recomputed only when the arm or the world has moved."""
+        same_world = self._observed_world == self.world.version
+        if same_world and self._observed_q is not None and np.array_equal(q_rad, self._observed_q):
             clearance = self._true_clearance_m
         else:
+            self._observed_world = self.world.version
             clearance = self.true_clearance_m(q_rad)
             self._observed_q = np.array(q_rad, dtype=np.float64)
         with self._truth_lock:
@@ -93,6 +104,12 @@ class SimRig:
     def truth(self) -> dict[str, float | int]:
         with self._truth_lock:
             return {"true_clearance_m": self._true_clearance_m, "contacts": self._contacts}
+
+    def reset_truth(self) -> None:
+        """Simulation reset: no contacts counted yet."""
+        with self._truth_lock:
+            self._contacts = 0
+            self._observed_q = None
 
     def close(self) -> None:
         self.ptu_bridge.close()

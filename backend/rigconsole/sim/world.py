@@ -51,6 +51,46 @@ class _Kind:
     rot: F64  # (P, 3, 3): local-to-base rotation (columns = local axes; a cylinder's z = axis)
 
 
+@dataclass(frozen=True)
+class _Geometry:
+    """One world's primitives as arrays, swapped whole by :meth:`SimWorld.replace`."""
+
+    cfg: WorldConfig
+    n: int
+    kinds: dict[str, _Kind]
+
+
+def _geometry(cfg: WorldConfig) -> _Geometry:
+    groups: dict[str, list[int]] = {"plane": [], "box": [], "cylinder": [], "sphere": []}
+    for i, prim in enumerate(cfg.primitives):
+        groups[prim.kind].append(i)
+    kinds = {kind: _build(cfg, kind, idx) for kind, idx in groups.items()}
+    return _Geometry(cfg, len(cfg.primitives), kinds)
+
+
+def _build(cfg: WorldConfig, kind: str, idx: list[int]) -> _Kind:
+    prims = [cfg.primitives[i] for i in idx]
+    centre = np.array([p.centre_m for p in prims], dtype=np.float64).reshape(-1, 3)
+    vec = np.zeros((len(prims), 3))
+    half = np.zeros((len(prims), 3))
+    rot = np.tile(np.eye(3), (len(prims), 1, 1))
+    for j, p in enumerate(prims):
+        if kind == "plane":
+            vec[j] = _unit(p.normal, f"{p.name}: normal")
+        elif kind == "box":
+            half[j] = p.half_extents_m
+            rot[j] = _yaw(p.yaw_rad)
+        elif kind == "cylinder":
+            vec[j] = _unit(p.axis, f"{p.name}: axis")
+            rot[j] = np.column_stack([*_perp_basis(vec[j]), vec[j]])
+            half[j] = (p.radius_m, p.half_length_m, np.inf)
+        else:
+            half[j] = (p.radius_m, 0.0, 0.0)
+        if np.any(half[j, : _SIZES[kind]] <= 0):
+            raise ValueError(f"{p.name}: sizes must be positive")
+    return _Kind(np.array(idx, dtype=np.int64), centre, vec, half, rot)
+
+
 def _unit(v: tuple[float, float, float], what: str) -> F64:
     a = np.asarray(v, dtype=np.float64)
     n = float(np.linalg.norm(a))
@@ -78,48 +118,40 @@ class SimWorld:
     """Analytic primitives built from a :class:`WorldConfig`. Queries are vectorized numpy."""
 
     def __init__(self, cfg: WorldConfig) -> None:
-        self.cfg = cfg
-        self.names = [p.name for p in cfg.primitives]
-        self.n_primitives = len(cfg.primitives)
-        groups: dict[str, list[int]] = {"plane": [], "box": [], "cylinder": [], "sphere": []}
-        for i, prim in enumerate(cfg.primitives):
-            groups[prim.kind].append(i)
-        self._kinds = {kind: self._build(kind, idx) for kind, idx in groups.items()}
+        self._geom = _geometry(cfg)
+        # bumped by every :meth:`replace` (simulated cameras re-render, truth is recomputed)
+        self.version = 0
 
-    def _build(self, kind: str, idx: list[int]) -> _Kind:
-        prims = [self.cfg.primitives[i] for i in idx]
-        centre = np.array([p.centre_m for p in prims], dtype=np.float64).reshape(-1, 3)
-        vec = np.zeros((len(prims), 3))
-        half = np.zeros((len(prims), 3))
-        rot = np.tile(np.eye(3), (len(prims), 1, 1))
-        for j, p in enumerate(prims):
-            if kind == "plane":
-                vec[j] = _unit(p.normal, f"{p.name}: normal")
-            elif kind == "box":
-                half[j] = p.half_extents_m
-                rot[j] = _yaw(p.yaw_rad)
-            elif kind == "cylinder":
-                vec[j] = _unit(p.axis, f"{p.name}: axis")
-                rot[j] = np.column_stack([*_perp_basis(vec[j]), vec[j]])
-                half[j] = (p.radius_m, p.half_length_m, np.inf)
-            else:
-                half[j] = (p.radius_m, 0.0, 0.0)
-            if np.any(half[j, : _SIZES[kind]] <= 0):
-                raise ValueError(f"{p.name}: sizes must be positive")
-        return _Kind(np.array(idx, dtype=np.int64), centre, vec, half, rot)
+    @property
+    def cfg(self) -> WorldConfig:
+        return self._geom.cfg
+
+    @property
+    def names(self) -> list[str]:
+        return [p.name for p in self._geom.cfg.primitives]
+
+    @property
+    def n_primitives(self) -> int:
+        return self._geom.n
+
+    def replace(self, cfg: WorldConfig) -> None:
+        """Swap in another world (a scenario moved, added or removed a primitive). Built and
+        validated first (ValueError), then swapped whole: a query running on another thread
+        sees the old world or the new one, never a mix."""
+        self._geom = _geometry(cfg)
+        self.version += 1
 
     # ---- signed distances --------------------------------------------------------------------
     def signed_distance_per_primitive(self, points_m: F64) -> F64:
         """Exact signed distance (N, P) from points (N, 3) to each primitive (negative inside)."""
+        g = self._geom
         p = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
-        out = np.empty((p.shape[0], self.n_primitives))
-        planes, spheres = self._kinds["plane"], self._kinds["sphere"]
+        out = np.empty((p.shape[0], g.n))
+        planes, spheres = g.kinds["plane"], g.kinds["sphere"]
         out[:, planes.index] = _dot(p[:, None, :] - planes.centre_m[None], planes.vec[None])
-        for k in (self._kinds["box"], self._kinds["cylinder"]):
+        for k in (g.kinds["box"], g.kinds["cylinder"]):
             local = np.einsum("npj,pjk->npk", p[:, None, :] - k.centre_m[None], k.rot)
-            out[:, k.index] = _rounded_box(
-                _components(local, k is self._kinds["cylinder"]) - k.half_m
-            )
+            out[:, k.index] = _rounded_box(_components(local, k is g.kinds["cylinder"]) - k.half_m)
         dist = np.linalg.norm(p[:, None, :] - spheres.centre_m[None], axis=-1)
         out[:, spheres.index] = dist - spheres.half_m[None, :, 0]
         return out
@@ -159,14 +191,15 @@ class SimWorld:
         if np.any(norms < 1e-12):
             raise ValueError("ray directions must not be zero")
         d = d / norms[:, None]
-        t_in = np.full((o.shape[0], self.n_primitives), np.inf)
-        t_out = np.full((o.shape[0], self.n_primitives), -np.inf)
-        for kind, prims in self._kinds.items():
+        g = self._geom
+        t_in = np.full((o.shape[0], g.n), np.inf)
+        t_out = np.full((o.shape[0], g.n), -np.inf)
+        for kind, prims in g.kinds.items():
             if prims.index.size:
                 t_in[:, prims.index], t_out[:, prims.index] = _INTERVALS[kind](o, d, prims)
         t_hit = np.where(t_in >= 0.0, t_in, np.where(t_out >= 0.0, t_out, np.inf))
         t_hit = np.where(t_in <= t_out, t_hit, np.inf)
-        if self.n_primitives == 0:
+        if g.n == 0:
             t_hit = np.full((o.shape[0], 1), np.inf)
         best = np.argmin(t_hit, axis=1)
         dist = np.take_along_axis(t_hit, best[:, None], axis=1)[:, 0]
@@ -182,14 +215,15 @@ class SimWorld:
 
         Returns (M, P); accurate to about 1e-9 m.
         """
+        g = self._geom
         p0 = np.asarray(p0_m, dtype=np.float64).reshape(-1, 3)
         seg = np.asarray(p1_m, dtype=np.float64).reshape(-1, 3) - p0
-        out = np.empty((p0.shape[0], self.n_primitives))
-        planes, spheres = self._kinds["plane"], self._kinds["sphere"]
+        out = np.empty((p0.shape[0], g.n))
+        planes, spheres = g.kinds["plane"], g.kinds["sphere"]
         h0 = _dot(p0[:, None, :] - planes.centre_m[None], planes.vec[None])
         out[:, planes.index] = h0 + np.minimum(_dot(seg[:, None, :], planes.vec[None]), 0.0)
         out[:, spheres.index] = _sphere_segment(p0, seg, spheres)
-        boxes, cyls = self._kinds["box"], self._kinds["cylinder"]
+        boxes, cyls = g.kinds["box"], g.kinds["cylinder"]
         if boxes.index.size or cyls.index.size:
             vb, vc = _search_boxes_cylinders(p0, seg, boxes, cyls)
             out[:, boxes.index] = vb

@@ -4,13 +4,13 @@ cameras through OpenCV (``rig.cameras.driver``)."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from rigconsole.collision import CapsuleModel
 from rigconsole.config import ConsoleConfig
 from rigconsole.hardware.cameras import OpenCvStereoCamera
 from rigconsole.hardware.protocols import F64, StereoCamera
-from rigconsole.sim.cameras import SimStereoCamera
+from rigconsole.sim.cameras import CameraFaults, SimStereoCamera
 from rigconsole.sim.world import SimWorld
 
 
@@ -22,6 +22,7 @@ class SimScene:
     world: SimWorld
     capsules: CapsuleModel
     head_pose: Callable[[], tuple[F64, F64]]
+    faults: CameraFaults = field(default_factory=CameraFaults)  # scenario faults
 
 
 def build_stereo_camera(cfg: ConsoleConfig, sim: SimScene | None) -> StereoCamera:
@@ -45,4 +46,5 @@ def build_stereo_camera(cfg: ConsoleConfig, sim: SimScene | None) -> StereoCamer
         rate_hz=video.rate_hz,
         render_width_px=video.sim_render_width_px,
         render_max_rate_hz=video.sim_render_max_rate_hz,
+        faults=sim.faults,
     )
