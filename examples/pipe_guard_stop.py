@@ -25,6 +25,9 @@ import httpx
 # At the scan pose the PTU head sits here, looking along base +x (config/arm.toml; the seed's
 # scan position): a tester's constant, like the mounting drawing it comes from.
 HEAD_AT_SCAN_M = (0.2375, 0.0, 0.6154)
+# a local scan of +-7 deg pan, +-5 deg tilt around the pipe's new place, 2.3 deg steps
+LOCAL_SCAN = {"kind": "local", "half_width_pan_rad": 0.12, "half_width_tilt_rad": 0.09,
+              "step_rad": 0.04}  # fmt: skip
 
 
 def wait(client: httpx.Client, what: str, pred: Any, timeout_s: float = 120.0) -> Any:
@@ -57,6 +60,9 @@ def post(client: httpx.Client, path: str, body: Any = None) -> Any:
 
 def home_at_scan_pose(client: httpx.Client) -> None:
     post(client, "/api/sim/reset", {"keep_obstacles": False})
+    # after a power cycle the PTU and sensor drivers reconnect by themselves: wait for them
+    wait(client, "the devices", lambda: state(client)["ptu"]["fault"] is None
+         and state(client)["sensors"]["fault"] is None)  # fmt: skip
     post(client, "/api/robot/initialize")
     wait(client, "initialized", lambda: state(client)["robot"]["initialized"]
          and state(client)["robot"]["busy"] is None)  # fmt: skip
@@ -81,15 +87,25 @@ def move_pipe_towards_arm(client: httpx.Client, by_m: float) -> list[float]:
     return centre
 
 
+def finished(client: httpx.Client, scan_id: int) -> dict[str, Any] | None:
+    got: dict[str, Any] = client.get(f"/api/scans/{scan_id}").json()
+    return got if got["status"] != "running" else None
+
+
 def local_scan_at(client: httpx.Client, target_m: list[float]) -> int:
     hx, hy, hz = HEAD_AT_SCAN_M
     dx, dy, dz = target_m[0] - hx, target_m[1] - hy, target_m[2] - hz
     pan, tilt = math.atan2(dy, dx), math.atan2(dz, math.hypot(dx, dy))
     r = client.put("/api/ptu", json={"pan_rad": pan, "tilt_rad": tilt})
     assert r.status_code == 200, r.text
-    scan_id: int = post(client, "/api/scans", {"kind": "local"})["id"]
-    done = wait(client, "the local scan", lambda: (lambda s: s if s["status"] != "running"
-                else None)(client.get(f"/api/scans/{scan_id}").json()))  # fmt: skip
+    for _attempt in range(3):  # a device fault mid-scan fails it: wait for the driver, rescan
+        scan_id: int = post(client, "/api/scans", LOCAL_SCAN)["id"]
+        done = wait(client, "the local scan", lambda i=scan_id: finished(client, i))
+        if done["status"] == "complete":
+            break
+        print(f"local scan {scan_id} {done['status']}: {done['message']}; again")
+        wait(client, "the sensors", lambda: state(client)["sensors"]["fault"] is None
+             and state(client)["ptu"]["fault"] is None)  # fmt: skip
     assert done["status"] == "complete", done
     r = client.put("/api/map", json={"scan_ids": [scan_id]})
     assert r.status_code == 200, r.text

@@ -57,6 +57,12 @@ def time_scale(client: httpx.Client, scale: float) -> None:
 def homed(client: httpx.Client) -> None:
     assert post(client, "/api/sim/reset", {}).status_code == 200
     time_scale(client, FAST)
+
+    def devices_back() -> bool:  # the drivers reconnect after the power cycle by themselves
+        s = client.get("/api/state").json()
+        return s["ptu"]["fault"] is None and s["sensors"]["fault"] is None
+
+    wait("the devices", devices_back)
     assert post(client, "/api/robot/initialize").status_code == 202
     wait("initialized", lambda: robot(client)["initialized"] and robot(client)["busy"] is None)
     assert post(client, "/api/robot/home").status_code == 202

@@ -12,7 +12,6 @@ A restarted core gets the world and the time scale again. Every call is an event
 from __future__ import annotations
 
 import threading
-import time
 from typing import TYPE_CHECKING, Any
 
 from rigconsole.config import Primitive, WorldConfig
@@ -23,7 +22,6 @@ if TYPE_CHECKING:
 
 MAX_OBSTACLES = 64
 DEVICES = ("ptu", "range", "camera", "arm")
-RESET_WAIT_S = 30.0  # real seconds a reset waits for the drivers to reconnect
 
 
 class UnknownObstacle(LookupError):
@@ -146,29 +144,20 @@ class ScenarioService:
 
     def reset(self, role: str, *, keep_obstacles: bool) -> dict[str, Any]:
         """The rig as at power-on (core/sim_requests.py), the cameras back, and unless
-        ``keep_obstacles`` the configured world."""
+        ``keep_obstacles`` the configured world. The PTU and the sensors' bridge show a fault
+        (``power cycled``) until their drivers have reconnected, as after a real power cycle:
+        a script waits for the state's ``ptu.fault`` and ``sensors.fault`` to be null."""
         running = self.rig.scanner.active
         if running is not None:
             self.rig.scanner.cancel(running)
         self.rig.core.call("sim", action="power_on", sync_state=True)
         self.rig.camera_faults.lost = False
-        self._await_devices(RESET_WAIT_S)
         if not keep_obstacles:
             with self._lock:
                 self._apply(list(self._start))
         self.rig.events.record("sim_reset", "simulated rig reset to power-on", role=role,
                                data={"keep_obstacles": keep_obstacles})  # fmt: skip
         return self.faults()
-
-    def _await_devices(self, timeout_s: float) -> None:
-        """Until the drivers have reconnected to the power-cycled PTU and sensor bridge (the
-        poller retries every couple of seconds); after ``timeout_s`` the faults stay visible."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            core = self.rig.state()
-            if core.ptu.fault is None and core.ranges.fault is None:
-                return
-            time.sleep(0.05)
 
     def _resync(self) -> None:
         """A new core starts from the configured world and time scale: give it ours."""

@@ -154,7 +154,10 @@ def reset(
     """Every fault cleared, a running scan cancelled, the arm stopped, not initialized, at its
     start pose, the PTU and the sensors' bridge power-cycled, the override and the unmapped
     acknowledgement released; the configured world unless ``keep_obstacles``. Stored scans
-    and the active map stay (they are not the rig's)."""
+    and the active map stay (they are not the rig's). The PTU and the sensors show the fault
+    ``power cycled`` until their drivers reconnect (seconds: the PTU's power-up calibration
+    sweep runs in simulated time): wait for ``ptu.fault`` and ``sensors.fault`` in the state
+    to be null before scanning."""
     scenario = _scenario(rig)
     keep = body.keep_obstacles if body is not None else False
     faults = scenario.reset(role.value, keep_obstacles=keep)
