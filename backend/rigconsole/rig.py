@@ -176,21 +176,28 @@ class RigService:
         self.events.record("home", "homing requested", role=role)
 
     # ---- motion --------------------------------------------------------------------------
-    def jog(self, mode: Mode, velocity: Velocity, duration_s: float) -> float:
+    def jog(self, mode: Mode, velocity: Velocity, duration_s: float, frame: str = "base") -> float:
         if duration_s > self.cfg.servo.max_jog_duration_s:
             raise BadRequest(
                 f"duration_s is at most {self.cfg.servo.max_jog_duration_s}", field="duration_s"
             )
-        return float(self.velocity(mode, velocity, hold_s=duration_s, source="api"))
+        return float(self.velocity(mode, velocity, hold_s=duration_s, source="api", frame=frame))
 
     def velocity(
-        self, mode: Mode, velocity: Velocity, *, hold_s: float | None, source: str, seq: int = 0
+        self,
+        mode: Mode,
+        velocity: Velocity,
+        *,
+        hold_s: float | None,
+        source: str,
+        seq: int = 0,
+        frame: str = "base",
     ) -> float:
         """A velocity command (REST jog: ``hold_s``; teleop: None, the watchdog timeout)."""
         # answered on the core's reader thread in well under a millisecond; a core that does
         # not answer in COMMAND_REPLY_S is as good as gone (the watchdog stops the arm anyway)
         expires: float = self.core.call("velocity", mode=mode.value, velocity=velocity,
-                                        hold_s=hold_s, source=source, seq=seq,
+                                        hold_s=hold_s, source=source, seq=seq, frame=frame,
                                         reply_timeout_s=COMMAND_REPLY_S)  # fmt: skip
         return expires
 

@@ -33,6 +33,12 @@ class JogRequest(StrictBody):
     duration_s: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = Field(
         description="how long to hold the velocity, seconds (at most 1)"
     )
+    frame: Literal["base", "tool", "camera"] = Field(
+        "base",
+        description="xyz mode: the frame of x, y, z: base; tool (x along the gripper's "
+        "approach, y left, z up); camera (x where the PTU's cameras look, y left, z up in the "
+        "image). Tool and camera frames turn with the arm and the PTU",
+    )
 
 
 class GotoRequest(StrictBody):
@@ -88,6 +94,7 @@ class JogAccepted(Accepted):
     velocity: list[float]
     duration_s: float
     expires_at_s: float = Field(description="servo-clock time when the jog ends, seconds")
+    frame: str = Field("base", description="the frame of an xyz jog's x, y, z")
 
 
 class GotoAccepted(Accepted):

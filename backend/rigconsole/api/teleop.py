@@ -68,6 +68,7 @@ class TeleopRig(Protocol):
         hold_s: float | None,
         source: str,
         seq: int = 0,
+        frame: str = "base",
     ) -> float: ...
 
     def command_stop(self, source: str) -> None: ...
@@ -211,7 +212,8 @@ class TeleopSession:
         active = msg.deadman and any(a != 0.0 for a in axes)
         if active:
             try:  # the core's arbiter decides; the command also sets the mode
-                self.rig.velocity(mode, axes, hold_s=None, source="teleop", seq=msg.seq)
+                self.rig.velocity(mode, axes, hold_s=None, source="teleop", seq=msg.seq,
+                                  frame=msg.frame)  # fmt: skip
             except Refused as exc:
                 self._refuse(msg, exc.code, str(exc))
             self.rig.lease.touch(self.client_id, motion=True)

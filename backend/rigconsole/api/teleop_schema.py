@@ -58,6 +58,11 @@ class CommandIn(_In):
         description="joint: base, shoulder, elbow, pitch, roll; xyz: x, y, z, pitch, roll; "
         "fractions of each axis' maximum speed",
     )
+    frame: Literal["base", "tool", "camera"] = Field(
+        "base",
+        description="xyz mode: the frame of x, y, z: base; tool (x along the gripper); camera "
+        "(x where the PTU's cameras look, y left, z up in the image)",
+    )
 
 
 class PtuIn(_In):

@@ -16,6 +16,20 @@ class Mode(StrEnum):
     XYZ = "xyz"
 
 
+class JogFrame(StrEnum):
+    """The frame an xyz jog's x, y, z are in: ``base`` (fixed), ``tool`` (x along the gripper's
+    approach, y left, z up from the jaws), ``camera`` (the PTU head: x where the cameras look,
+    y left in the image, z up in the image). Tool and camera frames move with the arm."""
+
+    BASE = "base"
+    TOOL = "tool"
+    CAMERA = "camera"
+
+
+# the tool frame in DH frame 5 (z5 is the approach): columns x_tool = z5, y_tool = -y5, z = x5
+R_LINK5_TOOL = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
+
+
 class ServoStatus(StrEnum):
     """Why the servo loop is doing what it does (reported in state)."""
 
@@ -35,8 +49,9 @@ class ServoStatus(StrEnum):
 class VelocityCommand:
     """Hold ``velocity`` (fractions of max speed per axis) until ``expires_at_s``.
 
-    joint mode: base, shoulder, elbow, pitch, roll. xyz mode: x, y, z in the base frame, then
-    pitch, roll of the tool.
+    joint mode: base, shoulder, elbow, pitch, roll. xyz mode: x, y, z in ``frame`` (base by
+    default; see :class:`JogFrame`), then pitch, roll of the tool. ``R_link3_camera``: the
+    camera frame's rotation in DH frame 3 at the PTU angles when the command was given.
     """
 
     mode: Mode
@@ -45,8 +60,12 @@ class VelocityCommand:
     expires_at_s: float
     source: str = "api"
     seq: int = 0
+    frame: JogFrame = JogFrame.BASE
+    R_link3_camera: F64 | None = None
 
     def __post_init__(self) -> None:
+        if self.frame is JogFrame.CAMERA and self.R_link3_camera is None:
+            raise ValueError("a camera-frame jog needs the camera's rotation (R_link3_camera)")
         if len(self.velocity) != 5:
             raise ValueError("velocity needs 5 components")
         for v in self.velocity:

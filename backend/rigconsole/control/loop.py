@@ -19,6 +19,7 @@ from rigconsole.config import ArmConfig, ServoConfig
 from rigconsole.control.commands import (
     Command,
     GotoCommand,
+    JogFrame,
     Mode,
     ServoStatus,
     StopCommand,
@@ -130,11 +131,14 @@ class ServoLoop:
         hold_s: float | None = None,
         source: str = "api",
         seq: int = 0,
+        frame: JogFrame = JogFrame.BASE,
+        R_link3_camera: F64 | None = None,
     ) -> VelocityCommand:
-        """Hold a velocity for ``hold_s`` (a REST jog) or for the watchdog timeout (teleop)."""
+        """Hold a velocity for ``hold_s`` (a REST jog) or for the watchdog timeout (teleop);
+        xyz jogs in ``frame`` (control/commands.py)."""
         now = self.clock.now()
         hold = self.cfg.command_timeout_s if hold_s is None else hold_s
-        cmd = VelocityCommand(mode, velocity, now, now + hold, source, seq)
+        cmd = VelocityCommand(mode, velocity, now, now + hold, source, seq, frame, R_link3_camera)
         with self._lock:
             self._command = cmd
         self.mode = mode

@@ -20,12 +20,15 @@ import numpy as np
 
 from rigconsole.config import ArmConfig, ServoConfig
 from rigconsole.control.commands import (
+    R_LINK5_TOOL,
     Command,
     GotoCommand,
+    JogFrame,
     Mode,
     ServoStatus,
     StopCommand,
     TrajectoryCommand,
+    VelocityCommand,
 )
 from rigconsole.hardware.protocols import F64
 from rigconsole.kinematics.arm import ArmKinematics
@@ -111,12 +114,29 @@ def desired_velocity(
     v = np.asarray(command.velocity, dtype=np.float64)
     if command.mode is Mode.JOINT:
         return v * speed_fraction * p.v_max_rad_s, ServoStatus.MOVING
+    v = np.concatenate([jog_rotation_base(command, q_rad, kin) @ v[:3], v[3:]])
     return _xyz_velocity(v, q_rad, speed_fraction, p, kin)
+
+
+def jog_rotation_base(command: VelocityCommand, q_rad: F64, kin: ArmKinematics) -> F64:
+    """R_base_frame (3, 3) of an xyz jog's frame at the arm's configuration now (control/
+    commands.py JogFrame): the base frame fixed, the tool and camera frames moving with the arm,
+    so "forward" keeps meaning the gripper's approach or the cameras' view while it turns."""
+    if command.frame is JogFrame.BASE:
+        return np.eye(3)
+    T = kin.frames(q_rad)
+    if command.frame is JogFrame.TOOL:
+        R_tool: F64 = T[5, :3, :3] @ R_LINK5_TOOL
+        return R_tool
+    assert command.R_link3_camera is not None  # checked when the command was made
+    R_camera: F64 = T[3, :3, :3] @ command.R_link3_camera
+    return R_camera
 
 
 def _xyz_velocity(
     v: F64, q_rad: F64, speed_fraction: float, p: ServoParams, kin: ArmKinematics
 ) -> tuple[F64, ServoStatus]:
+    """``v``: x, y, z in the base frame and the tool's pitch and roll, fractions."""
     task = (
         np.concatenate([v[:3] * p.max_tcp_speed_m_s, v[3:] * p.max_tool_rate_rad_s])
         * speed_fraction

@@ -26,6 +26,7 @@ from rigconsole.collision import world as collision_world
 from rigconsole.collision.scene import StaticScene
 from rigconsole.config import ConsoleConfig
 from rigconsole.control.commands import (
+    JogFrame,
     Mode,
     ServoStatus,
     StopCommand,
@@ -43,6 +44,7 @@ from rigconsole.core.state import CoreState, PlanRun, SimTruth
 from rigconsole.errors import BadRequest, Refused
 from rigconsole.hardware.errors import DeviceError
 from rigconsole.kinematics.arm import ArmKinematics
+from rigconsole.kinematics.head import pose_link3_head
 
 log = logging.getLogger(__name__)
 
@@ -310,10 +312,24 @@ class CoreService:
         hold_s: float | None,
         source: str,
         seq: int = 0,
+        frame: str = "base",
     ) -> float:
         self._check(Action.JOG, source)
-        cmd = self.loop.command_velocity(Mode(mode), velocity, hold_s=hold_s, source=source,
-                                         seq=seq)  # fmt: skip
+        jog_frame = JogFrame(frame)
+        # the camera frame at the PTU's last reading: "forward" is where the operator looks
+        R_cam = None
+        if jog_frame is JogFrame.CAMERA:
+            pan, tilt = self.polled.ptu_state().value
+            R_cam = pose_link3_head(pan, tilt, self.cfg.arm.ptu_mount)[:3, :3]
+        cmd = self.loop.command_velocity(
+            Mode(mode),
+            velocity,
+            hold_s=hold_s,
+            source=source,
+            seq=seq,
+            frame=jog_frame,
+            R_link3_camera=R_cam,
+        )
         return cmd.expires_at_s
 
     def stop(self, source: str) -> None:

@@ -46,10 +46,13 @@ def home(rig: RigDep, role: OperatorDep) -> Accepted:
 
 @router.post("/jog", response_model=JogAccepted, responses=errors(503))
 def jog(body: JogRequest, rig: RigDep, _role: OperatorDep) -> JogAccepted:
-    """Hold a velocity for duration_s (≤ 1 s) through the servo loop and its limits."""
+    """Hold a velocity for duration_s (≤ 1 s) through the servo loop and its limits; xyz jogs
+    in the base, tool or camera frame."""
     v = body.velocity
-    expires = rig.jog(Mode(body.mode), (v[0], v[1], v[2], v[3], v[4]), body.duration_s)
-    return JogAccepted(mode=body.mode, velocity=v, duration_s=body.duration_s, expires_at_s=expires)
+    velocity = (v[0], v[1], v[2], v[3], v[4])
+    expires = rig.jog(Mode(body.mode), velocity, body.duration_s, frame=body.frame)
+    return JogAccepted(mode=body.mode, velocity=v, duration_s=body.duration_s, expires_at_s=expires,
+                       frame=body.frame)  # fmt: skip
 
 
 @router.post("/stop", response_model=Accepted, responses=errors(409, 503))
