@@ -29,6 +29,7 @@ function lines(ctx, x, y, rows, { align = "left", border = null } = {}) {
   const w = Math.max(...rows.map(([s]) => ctx.measureText(s).width)) + 16;
   const h = rows.length * 19 + 8;
   const x0 = align === "right" ? x - w : x;
+  ctx.canvas.__hudText.push(...rows.map(([s]) => s)); // what is drawn, readable (tests)
   plate(ctx, x0, y, w, h, border);
   rows.forEach(([s, c], i) => text(ctx, s, x0 + 8, y + 19 + i * 19, c));
   return h;
@@ -87,6 +88,8 @@ export function drawHud(canvas, m) {
     canvas.width = Math.round(W * dpr); canvas.height = Math.round(H * dpr);
   }
   const ctx = canvas.getContext("2d");
+  canvas.dataset.text = (canvas.__hudText ?? []).join("\n"); // the previous frame's lines
+  canvas.__hudText = [];
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.clearRect(0, 0, W, H);
   const s = m.state;
@@ -94,7 +97,7 @@ export function drawHud(canvas, m) {
   // top left: mode, speed, deadman
   const speed = robot ? `${Math.round(robot.speed_fraction * 100)}%` : "—";
   lines(ctx, 10, 10, [
-    [`MODE ${m.mode.toUpperCase()}`, COLORS.fg],
+    [`MODE ${m.mode.toUpperCase()}${m.mode === "xyz" ? ` · ${(m.frame ?? "base").toUpperCase()} FRAME` : ""}`, COLORS.fg],
     [`SPEED ${speed}`, COLORS.fg],
     [m.deadman ? "ENABLE held" : "enable released", m.deadman ? COLORS.ok : COLORS.dim],
   ]);

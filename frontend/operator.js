@@ -16,7 +16,7 @@ const clamp = (v, lo, hi) => Math.max(lo, Math.min(hi, v));
 const HOLD_ACTIONS = new Set(["override", "unmapped"]);
 
 const ui = {
-  mode: "joint", state: null, lease: null, role: null, connected: false, video: null,
+  mode: "joint", frame: "base", state: null, lease: null, role: null, connected: false, video: null,
   deadman: false, notice: null, noticeUntil: 0, cfg: null, lastStateAt: 0,
 };
 let teleop, pad, keys, head, plot, remap, mapping;
@@ -62,7 +62,12 @@ const actions = {
     const r = await api("PUT", "/api/map", { scan_ids: [last.id] });
     log(`map loaded: scan #${last.id}, ${r.point_count} points`);
   },
-  mode: () => { ui.mode = ui.mode === "joint" ? "xyz" : "joint"; log(`mode ${ui.mode}`); },
+  // the mode button (gamepad X, key M) cycles joint -> xyz in the base, tool, camera frame
+  mode: () => {
+    const i = JOG_MODES.findIndex(([m, f]) => m === ui.mode && f === ui.frame);
+    [ui.mode, ui.frame] = JOG_MODES[(i + 1) % JOG_MODES.length];
+    log(`mode ${modeLabel()}`);
+  },
   speed_up: () => setSpeed(+1),
   speed_down: () => setSpeed(-1),
   gripper: () => {
@@ -75,6 +80,9 @@ const actions = {
   override: (down) => api("PUT", "/api/guard/override", { active: down }),
   unmapped: (down) => api("PUT", "/api/guard/unmapped", { active: down }),
 };
+
+const JOG_MODES = [["joint", "base"], ["xyz", "base"], ["xyz", "tool"], ["xyz", "camera"]];
+function modeLabel() { return ui.mode === "xyz" ? `xyz (${ui.frame})` : ui.mode; }
 
 function setSpeed(delta) {
   const levels = ui.cfg.speed_levels;
@@ -135,7 +143,7 @@ function tick() {
     const moving = deadman && axes.some((v) => v !== 0);
     const due = moving || deadman !== sentDeadman || now - lastCmd > 100;
     if (due && now - lastCmd >= 8) {
-      teleop.send("command", { deadman, mode: ui.mode, axes: deadman ? axes : [0, 0, 0, 0, 0] });
+      teleop.send("command", { deadman, mode: ui.mode, frame: ui.frame, axes: deadman ? axes : [0, 0, 0, 0, 0] });
       lastCmd = now; sentDeadman = deadman;
     }
     ptuTick(gp, dt, now);
@@ -173,7 +181,7 @@ function render() {
   const s = ui.state;
   if (performance.now() > ui.noticeUntil) ui.notice = null;
   drawHud($("hud"), {
-    state: s, mode: ui.mode, deadman: ui.deadman, connected: ui.connected && performance.now() - ui.lastStateAt < 1000,
+    state: s, mode: ui.mode, frame: ui.frame, deadman: ui.deadman, connected: ui.connected && performance.now() - ui.lastStateAt < 1000,
     lease: ui.lease, role: ui.role, rttMs: teleop.rttMs, video: ui.video, notice: ui.notice,
     head: { on: head.on, yaw: head.on && head.yaw !== null ? head.target(ui.cfg.ptu_limits_rad)[0] : null,
             pitch: head.on && head.pitch !== null ? head.target(ui.cfg.ptu_limits_rad)[1] : null },
@@ -188,7 +196,7 @@ function render() {
   $("lease").textContent = !lease ? "lease —" : lease.you_hold ? "control: you"
     : `control: ${lease.holder ?? "free"}${ui.role === "operator" ? " (read-only)" : ""}`;
   $("lease").className = `pill ${lease?.you_hold ? "ok" : "warn"}`;
-  $("mode-btn").textContent = `Mode: ${ui.mode}`;
+  $("mode-btn").textContent = `Mode: ${modeLabel()}`;
   $("head-btn").textContent = `Head tracking: ${head.on ? "on" : "off"}`;
   $("head-btn").classList.toggle("active", head.on);
   updatePermissions();
