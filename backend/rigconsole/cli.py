@@ -71,6 +71,27 @@ def _bench(args: argparse.Namespace, extra: Sequence[str]) -> int:
     return 0
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    """Record against a flat target, fit, print the residuals (JSON lines, the last a
+    summary), and with ``--save FILE`` write the tables into FILE keeping its comments."""
+    from rigconsole.config import load_config
+    from rigconsole.services.calibration_run import residuals, run, save_tables
+
+    cfg = load_config(Path(args.config) if args.config else None)
+    cals, pairs, text = run(cfg, readings_per_distance=args.readings)
+    worst = 0.0
+    for sensor, cal, sensor_pairs in zip(cfg.rig.range.sensors, cals, pairs, strict=True):
+        res = residuals(cal, sensor_pairs)
+        worst = max(worst, res["rms_m"] or 0.0)
+        print(json.dumps({"sensor": sensor.adc_channel, **res}), flush=True)
+    saved = save_tables(Path(args.save), text) if args.save else []
+    print(json.dumps({"summary": True, "worst_rms_m": worst, "saved_channels": saved,
+                      "saved_to": args.save}), flush=True)  # fmt: skip
+    if not args.save:
+        print(text, file=sys.stderr)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -84,8 +105,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     bench = sub.add_parser("bench", help="run a benchmark; prints JSON lines")
     bench.add_argument("name")
     bench.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
+    cal = sub.add_parser("calibrate", help="fit the range sensors' tables against a flat target")
+    cal.add_argument("--config", help="a TOML file layered over config/ defaults")
+    cal.add_argument("--readings", type=int, default=8, help="readings per distance (8)")
+    cal.add_argument("--save", help="write the tables into this config file (comments kept)")
     # a bench's own options (``bench load --seconds 10``) pass through to it
     args, extra = parser.parse_known_args(argv)
+    if args.command == "calibrate":
+        if extra:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        return _calibrate(args)
     if args.command == "serve":
         if extra:
             parser.error(f"unrecognized arguments: {' '.join(extra)}")
