@@ -103,3 +103,16 @@ def test_the_mode_button_cycles_the_jog_frames_and_camera_forward_follows_the_vi
         page.wait_for_function("window.__console.ui.mode === 'joint'")
     finally:
         page.close()
+
+
+def test_the_page_has_a_favicon_served_without_credentials(server: str, browser: Any) -> None:
+    page = browser.new_page()
+    try:
+        page.goto(f"{server}/")
+        href = page.get_attribute("link[rel=icon]", "href")
+        assert href == "/static/favicon.svg"
+        r = httpx.get(f"{server}{href}")  # public, like the page's other static files
+        assert r.status_code == 200 and r.headers["content-type"].startswith("image/svg")
+        assert "<svg" in r.text
+    finally:
+        page.close()
