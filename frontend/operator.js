@@ -267,7 +267,11 @@ async function setupVideo() {
 function showLogin(why) {
   if (why) log(why, true);
   $("logout").hidden = true;
-  showLoginBox({ box: $("login"), field: $("login-token"), button: $("login-go"), onError: (e) => log(e, true) });
+  // without a valid session the page is only the sign-in form: no control looks active
+  document.body.classList.add("signed-out");
+  $("login-error").textContent = why ?? "";
+  const onError = (e) => { log(e, true); $("login-error").textContent = e; };
+  showLoginBox({ box: $("login"), field: $("login-token"), button: $("login-go"), onError });
 }
 
 function loggedOut(why) {

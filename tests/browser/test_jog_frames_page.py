@@ -116,3 +116,24 @@ def test_the_page_has_a_favicon_served_without_credentials(server: str, browser:
         assert "<svg" in r.text
     finally:
         page.close()
+
+
+def test_without_a_session_the_page_shows_only_the_sign_in_form(server: str, browser: Any) -> None:
+    browser.clear_cookies()
+    page = browser.new_page()
+    try:
+        page.goto(f"{server}/?label=nobody")
+        page.wait_for_selector("#login:not([hidden])")
+        assert page.is_visible("#login-token") and page.is_visible("#login-go")
+        for hidden in ("#topbar", "#layout", "#stop", "[data-action=main_scan]"):
+            assert not page.is_visible(hidden), hidden
+        page.fill("#login-token", "not-a-valid-token-0123456789")
+        page.click("#login-go")
+        page.wait_for_function("document.getElementById('login-error').innerText.length > 0")
+        assert not page.is_visible("#layout")
+        page.fill("#login-token", OPERATOR)
+        page.click("#login-go")
+        page.wait_for_function("window.__console && window.__console.ui.state !== null")
+        assert page.is_visible("#layout") and page.is_visible("#stop")
+    finally:
+        page.close()
