@@ -27,6 +27,7 @@ class FakeRig:
 
     def __init__(self, g: Guarded) -> None:
         self.g = g
+        self.frames: list[str] = []
         self.cfg = g.cfg
         self.clock = g.clock
         self.events = Events()
@@ -39,8 +40,16 @@ class FakeRig:
         return self.g.loop.mode
 
     def velocity(
-        self, mode: Mode, velocity: Any, *, hold_s: float | None, source: str, seq: int = 0
+        self,
+        mode: Mode,
+        velocity: Any,
+        *,
+        hold_s: float | None,
+        source: str,
+        seq: int = 0,
+        frame: str = "base",
     ) -> float:
+        self.frames.append(frame)  # the jog frame the page sent (the core resolves it)
         cmd = self.g.loop.command_velocity(mode, velocity, hold_s=hold_s, source=source, seq=seq)
         return cmd.expires_at_s
 
