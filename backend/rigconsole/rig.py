@@ -30,6 +30,8 @@ from rigconsole.mapping.sensors import Calibration
 from rigconsole.planning.goals import Goal
 from rigconsole.services.planner import PlanService
 from rigconsole.services.scanner import ScanService
+from rigconsole.services.scenario import ScenarioService
+from rigconsole.sim.cameras import CameraFaults
 from rigconsole.sim.world import SimWorld
 from rigconsole.storage.db import EventLog
 from rigconsole.storage.scans import ScanStore
@@ -65,11 +67,14 @@ class RigService:
         self.calibrations = [Calibration(s.table_v, s.table_m) for s in cfg.rig.range.sensors]
         # the simulated world's true geometry, for the 3D view and the simulated cameras
         self.sim_world = SimWorld(cfg.sim.world) if self.simulated else None
-        # scans pace on the devices' clock: simulated time in simulation (sim.time_scale)
-        scale = cfg.sim.time_scale if self.simulated else 1.0
-        scan_clock = MonotonicClock() if scale == 1.0 else ScaledClock(scale)
+        self.camera_faults = CameraFaults()  # simulation: injected by services/scenario.py
+        # scans pace on the devices' clock: simulated time in simulation (sim.time_scale; a
+        # scenario may change it while it runs, services/scenario.py)
+        scan_clock = ScaledClock(cfg.sim.time_scale) if self.simulated else MonotonicClock()
+        self.sim_clock = scan_clock if isinstance(scan_clock, ScaledClock) else None
         self.scanner = ScanService(self, ScanStore(events.db), scan_clock)
         self.plans = PlanService(self)
+        self.scenario = ScenarioService(self) if self.simulated else None  # /api/sim/
         self.viz: PlanView = NullViz()
         self.video: VideoFigures | None = None
 
@@ -95,6 +100,11 @@ class RigService:
     def simulated(self) -> bool:
         rig = self.cfg.rig  # an emulated arm controller is simulated; a real one is not
         return rig.arm.simulated or "sim" in (rig.ptu.driver, rig.range.driver)
+
+    @property
+    def time_scale(self) -> float:
+        """Simulated seconds per real second now (1 on a real rig)."""
+        return self.sim_clock.time_scale if self.sim_clock is not None else 1.0
 
     # ---- state ---------------------------------------------------------------------------
     def state(self) -> CoreState:
@@ -137,7 +147,7 @@ class RigService:
             pan, tilt = state.sim.ptu_true_rad if state.sim is not None else state.ptu.value
             return pose_base_head(self.kin, q, pan, tilt, self.cfg.arm.ptu_mount), q
 
-        return SimScene(world, self.capsules, head_pose)
+        return SimScene(world, self.capsules, head_pose, self.camera_faults)
 
     def set_map(
         self,
@@ -177,21 +187,28 @@ class RigService:
         self.events.record("home", "homing requested", role=role)
 
     # ---- motion --------------------------------------------------------------------------
-    def jog(self, mode: Mode, velocity: Velocity, duration_s: float) -> float:
+    def jog(self, mode: Mode, velocity: Velocity, duration_s: float, frame: str = "base") -> float:
         if duration_s > self.cfg.servo.max_jog_duration_s:
             raise BadRequest(
                 f"duration_s is at most {self.cfg.servo.max_jog_duration_s}", field="duration_s"
             )
-        return float(self.velocity(mode, velocity, hold_s=duration_s, source="api"))
+        return float(self.velocity(mode, velocity, hold_s=duration_s, source="api", frame=frame))
 
     def velocity(
-        self, mode: Mode, velocity: Velocity, *, hold_s: float | None, source: str, seq: int = 0
+        self,
+        mode: Mode,
+        velocity: Velocity,
+        *,
+        hold_s: float | None,
+        source: str,
+        seq: int = 0,
+        frame: str = "base",
     ) -> float:
         """A velocity command (REST jog: ``hold_s``; teleop: None, the watchdog timeout)."""
         # answered on the core's reader thread in well under a millisecond; a core that does
         # not answer in COMMAND_REPLY_S is as good as gone (the watchdog stops the arm anyway)
         expires: float = self.core.call("velocity", mode=mode.value, velocity=velocity,
-                                        hold_s=hold_s, source=source, seq=seq,
+                                        hold_s=hold_s, source=source, seq=seq, frame=frame,
                                         reply_timeout_s=COMMAND_REPLY_S)  # fmt: skip
         return expires
 

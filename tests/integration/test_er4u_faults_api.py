@@ -30,7 +30,7 @@ def robot(client: TestClient) -> dict:  # type: ignore[type-arg]
 
 def _emulator(client: TestClient):  # type: ignore[no-untyped-def]
     rig = client.app.state.rig  # type: ignore[attr-defined]
-    return lambda kind, on=True: rig.core.call("sim", action="arm_fault", kind=kind, on=on)
+    return lambda kind, on=True: rig.core.call("sim", action="controller_fault", kind=kind, on=on)
 
 
 def _recover(client: TestClient) -> None:

@@ -235,3 +235,20 @@ def test_at_the_scan_pose_the_head_is_level_and_sensors_look_outwards() -> None:
     origin, direction = sensor_ray_in_base(T, cfg.rig.range.sensors[0].offset_head_m)
     np.testing.assert_allclose(direction, [1, 0, 0], atol=1e-9)
     np.testing.assert_allclose(origin, T[:3, 3] + np.array(cfg.rig.range.sensors[0].offset_head_m))
+
+
+def test_a_sensor_at_rest_sees_an_obstacle_moved_into_its_beam() -> None:
+    """The beam's distance is reused at rest only while the world is the same (its version)."""
+    from rigconsole.clock import ManualClock
+    from rigconsole.config import WorldConfig
+    from rigconsole.sim.range_sensor import Gp2d12Model
+    from rigconsole.sim.world import SimWorld
+
+    world = SimWorld(WorldConfig.model_validate({"primitives": []}))
+    model = Gp2d12Model(world, ManualClock(), noise_v=0.0, beam_half_angle_rad=0.02,
+                        rng=np.random.default_rng(0))  # fmt: skip
+    origin, ahead = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    assert math.isinf(model.beam_distance_m(origin, ahead))
+    wall = {"name": "wall", "kind": "box", "centre_m": [0.4, 0, 0], "half_extents_m": [0.01, 1, 1]}
+    world.replace(WorldConfig.model_validate({"primitives": [wall]}))
+    assert abs(model.beam_distance_m(origin, ahead) - 0.39) < 0.01

@@ -26,6 +26,7 @@ from rigconsole.collision import world as collision_world
 from rigconsole.collision.scene import StaticScene
 from rigconsole.config import ConsoleConfig
 from rigconsole.control.commands import (
+    JogFrame,
     Mode,
     ServoStatus,
     StopCommand,
@@ -39,10 +40,12 @@ from rigconsole.core.arbiter import Action, ArmFlags, MotionArbiter
 from rigconsole.core.devices import PolledDevices
 from rigconsole.core.publish_gate import PublishGate
 from rigconsole.core.registry import Devices
+from rigconsole.core.sim_requests import handle_sim
 from rigconsole.core.state import CoreState, PlanRun, SimTruth
 from rigconsole.errors import BadRequest, Refused
 from rigconsole.hardware.errors import DeviceError
 from rigconsole.kinematics.arm import ArmKinematics
+from rigconsole.kinematics.head import pose_link3_head
 
 log = logging.getLogger(__name__)
 
@@ -356,10 +359,24 @@ class CoreService:
         hold_s: float | None,
         source: str,
         seq: int = 0,
+        frame: str = "base",
     ) -> float:
         self._check(Action.JOG, source)
-        cmd = self.loop.command_velocity(Mode(mode), velocity, hold_s=hold_s, source=source,
-                                         seq=seq)  # fmt: skip
+        jog_frame = JogFrame(frame)
+        # the camera frame at the PTU's last reading: "forward" is where the operator looks
+        R_cam = None
+        if jog_frame is JogFrame.CAMERA:
+            pan, tilt = self.polled.ptu_state().value
+            R_cam = pose_link3_head(pan, tilt, self.cfg.arm.ptu_mount)[:3, :3]
+        cmd = self.loop.command_velocity(
+            Mode(mode),
+            velocity,
+            hold_s=hold_s,
+            source=source,
+            seq=seq,
+            frame=jog_frame,
+            R_link3_camera=R_cam,
+        )
         return cmd.expires_at_s
 
     def stop(self, source: str) -> None:
@@ -442,32 +459,11 @@ class CoreService:
         return self.polled.ptu_move(pan_rad, tilt_rad)
 
     def sim_request(self, action: str, **kw: Any) -> Any:
-        """Simulation only: test and scenario hooks (fault injection, placing the arm)."""
+        """Simulation only: scenario and test hooks (core/sim_requests.py)."""
         sim = self.devices.sim
         if sim is None:
             raise Refused("not_simulated", "the rig is not simulated")
-        if action == "ptu_silent":  # the PTU stops answering (on=False: it answers again)
-            sim.ptu_emulator.fail_silently(bool(kw["on"]))
-            return None
-        if action == "place":  # the arm is pushed there; the servo takes it as its setpoint
-            sim.arm.place(np.asarray(kw["q_rad"], dtype=np.float64))
-            self.loop.request_resync()
-            return None
-        if action == "arm_controller":  # the emulated Controller-USB's counters
-            stats = getattr(sim.arm, "stats", None)
-            if stats is None:
-                raise Refused("not_emulated", "the arm is not on the emulated Controller-USB")
-            return stats()
-        if action == "arm_fault":  # the emulated Controller-USB (sim/er4u_twin.py)
-            inject = getattr(sim.arm, "inject", None)
-            if inject is None:
-                raise Refused("not_emulated", "the arm is not on the emulated Controller-USB")
-            try:
-                inject(str(kw["kind"]), bool(kw.get("on", True)))
-            except ValueError as exc:
-                raise BadRequest(str(exc)) from exc
-            return None
-        raise BadRequest(f"unknown simulation request {action!r}")
+        return handle_sim(self, sim, action, kw)
 
 
 def _why(cmd: object) -> str:
