@@ -217,7 +217,10 @@ def test_every_api_route_documents_a_response_schema(client: TestClient) -> None
             if "204" in op["responses"]:
                 continue
             ok = next(v for k, v in op["responses"].items() if k.startswith("2"))
-            schema = ok.get("content", {}).get("application/json", {}).get("schema")
+            content = ok.get("content", {})
+            schema = content.get("application/json", {}).get("schema")
+            if "application/json" not in content:  # a document of another kind (the URDF)
+                schema = next((c.get("schema") for c in content.values()), None)
             assert schema, f"{method.upper()} {path} has no response schema"
 
 

@@ -63,7 +63,12 @@ def _recorder(request: Request) -> Recorder:
 @router.get(
     "/robot/urdf",
     response_class=Response,
-    responses={200: {"content": {"application/xml": {}}, "description": "the URDF"}},
+    responses={
+        200: {
+            "content": {"application/xml": {"schema": {"type": "string", "format": "xml"}}},
+            "description": "the URDF",
+        }
+    },
     summary="The arm as URDF",
 )
 def get_urdf(rig: RigDep, _role: ReaderDep) -> Response:
@@ -134,7 +139,14 @@ def _file(request: Request, name: str) -> FilePath:
 @router.get(
     "/recordings/{name}",
     response_class=FileResponse,
-    responses={**errors(404), 200: {"content": {"application/octet-stream": {}}}},
+    responses={
+        **errors(404),
+        200: {
+            "content": {
+                "application/octet-stream": {"schema": {"type": "string", "format": "binary"}}
+            }
+        },
+    },
     summary="Download a recording (MCAP)",
 )
 def download(name: NameParam, request: Request, _role: ReaderDep) -> FileResponse:
@@ -170,7 +182,13 @@ def recording_timeline(
 @router.get(
     "/recordings/{name}/frame",
     response_class=Response,
-    responses={**errors(404), 200: {"content": {"image/jpeg": {}}, "description": "JPEG"}},
+    responses={
+        **errors(404),
+        200: {
+            "content": {"image/jpeg": {"schema": {"type": "string", "format": "binary"}}},
+            "description": "JPEG",
+        },
+    },
     summary="One eye's picture at a time of a recording",
 )
 def recording_frame(
