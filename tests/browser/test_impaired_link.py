@@ -45,8 +45,12 @@ def test_degraded_link_shows_and_a_dropped_link_reconnects_to_the_same_lease(
 
         proxy.imp = Impairment()  # 150 ms RTT, 30 ms jitter, 2 % loss from now on
         t0 = time.monotonic()
-        page.wait_for_function("window.__console.ui.link.degraded === true", timeout=5_000)
+        # what the operator sees: the HUD's link pill says so
+        page.wait_for_function(
+            "document.getElementById('rtt').innerText.includes('DEGRADED')", timeout=5_000
+        )
         shown_s = time.monotonic() - t0
+        assert page.evaluate("window.__console.ui.link.degraded") is True
         pill = page.inner_text("#rtt")
         assert "DEGRADED" in pill and "loss" in pill and "state" in pill
         assert page.evaluate("window.__console.ui.link.lastRttMs") > 100

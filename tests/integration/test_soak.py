@@ -49,7 +49,10 @@ def soak() -> list[dict[str, Any]]:
 def test_soak_churns_without_growth(soak: list[dict[str, Any]]) -> None:
     s = soak[-1]
     assert s["bench"] == "soak"
-    assert s["samples_after_warmup"] >= 9
+    # nominally 12 samples after the 1-minute warm-up; each waits for the churn to pause (a
+    # scan or plan in progress finishes first), so a slow machine takes fewer. Six points over
+    # two minutes are enough for the gross slope bound below.
+    assert s["samples_after_warmup"] >= 6
     assert s["all_samples_quiet"], soak
     churn = s["churn"]
     for key in ("video_sessions", "viz_sessions", "lease_passed", "import_201", "plan_201"):

@@ -112,7 +112,13 @@ class RotatingMcap:
         return self._writer is not None
 
     def size_bytes(self) -> int:
-        return self._raw.tell() if self._raw is not None else 0
+        raw = self._raw  # the writer thread may close the file meanwhile (status from the API)
+        if raw is None:
+            return 0
+        try:
+            return raw.tell()
+        except (OSError, ValueError):  # closed under us: no file now
+            return 0
 
     # ---- messages --------------------------------------------------------------------------
     def _channel_id(self, writer: Writer, channel: Channel) -> int:
