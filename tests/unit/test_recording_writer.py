@@ -150,3 +150,15 @@ def test_record_info_prints_channels_counts_and_duration(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "/rig/servo" in text and "rigconsole.Servo" in text and "duration 2.900 s" in text
     assert main(["record", "info", str(tmp_path / "missing.mcap")]) == 2
+
+
+def test_the_size_of_a_file_closed_by_the_writer_meanwhile_is_zero_not_an_error(tmp_path):
+    """GET/PUT /api/recording read the size from the API thread while the writer thread may
+    close the file: that answered 500 ("Bad file descriptor")."""
+    f = RotatingMcap(tmp_path, RecorderConfig(), clock=FakeClock())
+    f.write("/rig/servo", 1, _servo(0))
+    assert f.size_bytes() > 0
+    raw = f._raw
+    assert raw is not None
+    raw.close()  # what the writer thread's close does between the API's check and its tell()
+    assert f.size_bytes() == 0
