@@ -163,7 +163,11 @@ class Recorder:
             self._put(("video", time.time_ns(), eye, bytes(item), bool(item.is_keyframe)))
 
     def _sample(self) -> None:
-        period_s = 0.5 / self.cfg.state_rate_hz  # twice per tick: every tick is seen
+        fast_s = 0.5 / self.cfg.state_rate_hz  # twice per tick: every tick is seen
+        # at rest the core publishes every 0.1 s (core/publish_gate.py): poll slower until a
+        # new tick shows up, so an idle console records cheaply
+        rest_s, idle_polls = 4 * fast_s, 0
+        period_s = fast_s
         next_t = time.monotonic()
         last_tick, world_version, world_checked = -1, -1, 0.0
         while not self._stop.is_set():
@@ -173,8 +177,15 @@ class Recorder:
                 except Exception:  # the core is down: nothing to record now
                     state = None
                 if state is not None and state.loop.tick != last_tick:
+                    # consecutive published ticks (a few apart at the slow poll) mean motion;
+                    # at rest they come ten apart
+                    moving = state.loop.tick - last_tick < 5 or last_tick < 0
                     last_tick = state.loop.tick
                     self._put(("state", state))
+                    idle_polls = 0 if moving else idle_polls
+                else:
+                    idle_polls += 1
+                period_s = rest_s if idle_polls > 4 else fast_s
                 now = time.monotonic()
                 if now - world_checked >= 1.0:
                     world_checked = now
