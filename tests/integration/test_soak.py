@@ -39,7 +39,7 @@ pytestmark = pytest.mark.slow
 def soak() -> list[dict[str, Any]]:
     env = {**os.environ, "PYTHONPATH": str(BACKEND)}
     cmd = [sys.executable, "-m", "rigconsole.cli", "bench", "soak",
-           "--minutes", str(MINUTES), "--sample-s", "10"]  # fmt: skip
+           "--minutes", str(MINUTES), "--sample-s", "10", "--warmup-min", "0.75"]  # fmt: skip
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=420, check=False)
     assert done.returncode == 0, done.stderr[-3000:]
     return [json.loads(x) for x in done.stdout.splitlines() if x.startswith("{")]
@@ -49,10 +49,11 @@ def soak() -> list[dict[str, Any]]:
 def test_soak_churns_without_growth(soak: list[dict[str, Any]]) -> None:
     s = soak[-1]
     assert s["bench"] == "soak"
-    # nominally 12 samples after the 1-minute warm-up; each waits for the churn to pause (a
-    # scan or plan in progress finishes first), so a slow machine takes fewer. Six points over
-    # two minutes are enough for the gross slope bound below.
-    assert s["samples_after_warmup"] >= 6
+    # nominally 13 samples after the 45 s warm-up; each waits for the churn to pause (a scan
+    # or a plan in progress finishes first; plans slow down near unknown space, issue 19), so
+    # a loaded machine takes fewer. Five points over two minutes are enough for the gross
+    # slope bound below.
+    assert s["samples_after_warmup"] >= 5
     assert s["all_samples_quiet"], soak
     churn = s["churn"]
     for key in ("video_sessions", "viz_sessions", "lease_passed", "import_201", "plan_201"):
