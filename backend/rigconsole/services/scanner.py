@@ -216,12 +216,8 @@ class ScanService:
                 why = (f"the arm is {moved:.3f} rad from scan {scan_id}'s pose: go back to it "
                        "(goto) or start a new scan")  # fmt: skip
                 raise Refused("scan_pose_changed", why)
+            scan = self._hold(scan_id, record.kind, params)  # refused: the scan is unchanged
             self.store.reopen(scan_id)
-            try:
-                scan = self._hold(scan_id, record.kind, params)
-            except Exception:
-                self._restore(record)
-                raise
             for row in self._readings(scan_id):
                 scan.log.add(row[0], row[1], row[2], (row[3], row[4]), int(row[5]))
             scan.redo = tuple(int(i) for i in coverage.get("missing", ()))
@@ -235,20 +231,6 @@ class ScanService:
         )
         self._launch(scan)
         return scan_id
-
-    def _restore(self, record: ScanRecord) -> None:
-        """Put a scan whose resume was refused back as it was (incomplete)."""
-        self.store.finish(
-            record.id,
-            status=record.status,
-            points_m=self.store.points(record.id),
-            reading_count=record.reading_count,
-            duration_s=record.duration_s,
-            message=record.message,
-            progress=record.progress,
-            coverage=record.extra.get("coverage"),
-            readings=self._readings(record.id),
-        )
 
     def _readings(self, scan_id: int) -> F64:
         rows = self.store.readings(scan_id)
