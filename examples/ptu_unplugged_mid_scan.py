@@ -71,7 +71,10 @@ def homed(client: httpx.Client) -> None:
 
     def at_scan_pose() -> bool:
         s = client.get("/api/state").json()
-        return (s.get("plan") or {}).get("status") == "complete" and s["robot"]["phase"] == "idle"
+        plan = s.get("plan") or {}
+        if plan.get("status") in ("failed", "aborted", "stopped"):
+            raise AssertionError(f"the goto to the scan pose ended {plan}; robot {s['robot']}")
+        return plan.get("status") == "complete" and s["robot"]["phase"] == "idle"
 
     wait("the scan pose", at_scan_pose)
 

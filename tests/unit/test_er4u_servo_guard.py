@@ -54,3 +54,29 @@ def test_a_guarded_approach_through_the_usb_driver_stops_outside_the_margin() ->
     assert report is not None and report.status is GuardStatus.STOPPED
     assert moved > 0.05  # it drove towards the wall through the driver
     assert CFG.guard.base_margin_m <= worst < CFG.guard.base_margin_m + 0.03
+
+
+def test_a_controller_fault_mid_move_reports_the_measured_pose_not_the_setpoint() -> None:
+    """The tick that meets a latched fault reports what the controller last measured: the
+    setpoint runs ahead of the arm while it moves, and reporting it would show a jump (and a
+    later creep back) that the arm never made."""
+    rig = homed_rig()
+    kin = ArmKinematics(CFG.arm)
+    loop = ServoLoop(CFG.arm, SERVO, rig.arm, kin, rig.clock)
+    loop.set_speed_level(len(SERVO.speed_levels) - 1)
+    loop.request_resync()
+    dt = loop.params.dt_s
+    for _ in range(30):  # under way: the controller lags the streamed setpoint
+        loop.command_velocity(Mode.JOINT, (1, 0, 0, 0, 0), source="teleop")
+        rig.clock.advance(dt)
+        snap = loop.tick()
+    assert abs(snap.setpoint_q_rad[0] - snap.measured_q_rad[0]) > 1e-4
+    rig.emu.inject_impact(1)
+    rig.clock.advance(dt)
+    faulted = loop.tick()
+    assert faulted.status is ServoStatus.FAULT
+    reported = rig.arm.scaling.q_from_counts(np.array(rig.arm.last_status().counts[:5]))  # type: ignore[union-attr]
+    np.testing.assert_array_equal(faulted.measured_q_rad, reported)
+    rig.clock.advance(dt)
+    after = loop.tick()  # not ready now: the same counts, nothing moves
+    np.testing.assert_array_equal(after.measured_q_rad, faulted.measured_q_rad)

@@ -216,7 +216,9 @@ class ServoLoop:
                     log.error("arm fault: %s", exc)
                 self.arm.stop()
                 nxt = ServoState(state.q_rad, np.zeros(5), ServoStatus.FAULT)
-                measured = state.q_rad
+                # the controller's last reading, not the setpoint: a fault must not make the
+                # reported pose jump (the next, not-ready tick reads the same counts)
+                measured = self._safe_read(state.q_rad)
             with self._lock:
                 if result.command_done and self._command is command:
                     self._command = None
