@@ -3,6 +3,7 @@ ptys, the map feeding the guard, a PTU fault mid-scan, imports, the map across a
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -68,6 +69,19 @@ def settle(c: TestClient) -> None:
     wait_for(still, timeout_s=10)
 
 
+@contextlib.contextmanager
+def scanning_time_scale(c: TestClient, scale: float = 5.0) -> Iterator[None]:
+    """Run the simulated rig slower while a scan must reach its density: at the tests' 50x the
+    reading loop gets too little real time per sensor period, more so on a loaded machine
+    (tests/support/fast_sim.toml). A tester does the same through the scenario API."""
+    before = state(c)["sim"]["time_scale"]
+    assert c.put("/api/sim/time-scale", headers=OP, json={"time_scale": scale}).status_code == 200
+    try:
+        yield
+    finally:
+        c.put("/api/sim/time-scale", headers=OP, json={"time_scale": before})
+
+
 @pytest.fixture(scope="module")
 def rig_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("scans")
@@ -84,17 +98,19 @@ def test_a_main_scan_runs_through_rest_holds_the_arm_and_feeds_the_guard(
     client: TestClient,
 ) -> None:
     rig = client.app.state.rig  # type: ignore[attr-defined]
-    r = client.post("/api/scans", headers=OP, json={**SMALL, "tilt_min_rad": -0.42})
-    assert r.status_code == 202
-    scan_id = r.json()["id"]
-    assert rig.scanner.active == scan_id
-    # the arm is held still while the scan runs
-    jog = {"mode": "joint", "velocity": [0.3, 0, 0, 0, 0], "duration_s": 0.2}
-    assert client.post("/api/robot/jog", headers=OP, json=jog).status_code == 409
-    assert client.post("/api/robot/goto", headers=OP, json={"pose": "home"}).status_code == 409
-    assert client.post("/api/scans", headers=OP, json=SMALL).status_code == 409
-    assert state(client)["scan"]["id"] == scan_id
-    done = finished(client, scan_id)
+    with scanning_time_scale(client):
+        r = client.post("/api/scans", headers=OP, json={**SMALL, "tilt_min_rad": -0.42})
+        assert r.status_code == 202
+        scan_id = r.json()["id"]
+        assert rig.scanner.active == scan_id
+        # the arm is held still while the scan runs
+        jog = {"mode": "joint", "velocity": [0.3, 0, 0, 0, 0], "duration_s": 0.2}
+        assert client.post("/api/robot/jog", headers=OP, json=jog).status_code == 409
+        home = {"pose": "home"}
+        assert client.post("/api/robot/goto", headers=OP, json=home).status_code == 409
+        assert client.post("/api/scans", headers=OP, json=SMALL).status_code == 409
+        assert state(client)["scan"]["id"] == scan_id
+        done = finished(client, scan_id, timeout_s=60.0)
     assert done["status"] == "complete" and done["progress"] == 1.0
     assert done["kind"] == "main" and done["parameters"]["pan_max_rad"] == 0.3
     assert len(done["q_rad"]) == 5 and done["point_count"] > 20
