@@ -191,6 +191,9 @@ class VizService:
         tick = int(time.monotonic() / SCAN_FLUSH_PERIOD_S) if active is not None else 0
         key += (active, tick, self._recolor, len(self.plan.handles))
         if key == self._last_key:
+            if self.livemap.pending:  # the unknown shell was rate limited while the arm moved
+                with self._lock, self.server.atomic():
+                    self.livemap.update(rig.scanner.live.current, self._segments(q))
             return  # nothing to send: no wake-up of viser's loop either
         self._last_key = key
         with self._lock, self.server.atomic():
