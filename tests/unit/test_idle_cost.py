@@ -77,3 +77,78 @@ def test_the_publish_gate_publishes_every_change_and_refreshes_at_rest() -> None
     at_rest = [i for i in range(11, 60) if published[i] and i not in (40, 41)]
     gaps = np.diff([10, *at_rest])
     assert len(at_rest) >= 3 and all(9 <= gap <= 11 for gap in gaps[:2])
+
+
+def _polled(busy: list[bool], now: list[float]):  # type: ignore[no-untyped-def]
+    from types import SimpleNamespace
+
+    from rigconsole.core.devices import PolledDevices
+
+    ptu = SimpleNamespace(move_to=lambda p, t: (p, t), set_speed=lambda p, t: (p, t),
+                          read_position=lambda: (0.0, 0.0))  # fmt: skip
+    devices = SimpleNamespace(ptu=ptu)
+    return PolledDevices(CFG, devices, lambda *a: None, busy=lambda: busy[0],  # type: ignore[arg-type]
+                         clock=lambda: now[0])  # fmt: skip
+
+
+def _reads_per_second(polled, now: list[float], seconds: float = 2.0) -> float:  # type: ignore[no-untyped-def]
+    from rigconsole.core.devices import POLL_PERIOD_S
+
+    reads = 0
+    for _ in range(round(seconds / POLL_PERIOD_S)):
+        now[0] += POLL_PERIOD_S
+        if polled.read_due():
+            polled._last_read_s = now[0]
+            reads += 1
+    return reads / seconds
+
+
+def test_the_devices_are_read_at_full_rate_while_anything_moves_and_slower_at_rest() -> None:
+    from rigconsole.core.devices import ACTIVE_HOLD_S, IDLE_POLL_PERIOD_S, POLL_PERIOD_S
+
+    busy, now = [False], [100.0]
+    polled = _polled(busy, now)
+    assert _reads_per_second(polled, now) == 1.0 / IDLE_POLL_PERIOD_S  # at rest
+    busy[0] = True  # the arm moves, homes, scans or runs a plan
+    assert _reads_per_second(polled, now) == 1.0 / POLL_PERIOD_S
+    busy[0] = False
+    polled.ptu_move(0.1, 0.0)  # a PTU command: full rate while it may still be moving
+    assert _reads_per_second(polled, now, ACTIVE_HOLD_S - 0.5) == 1.0 / POLL_PERIOD_S
+    now[0] += 1.0
+    assert _reads_per_second(polled, now) == 1.0 / IDLE_POLL_PERIOD_S
+
+
+class _AlwaysIntegrating:
+    """The simulated arm without its rest shortcut: it integrates on every call."""
+
+    def __init__(self, arm) -> None:  # type: ignore[no-untyped-def]
+        self.arm = arm
+
+    def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
+        self.arm._moving = True
+        return getattr(self.arm, name)
+
+
+def test_the_simulated_arms_rest_shortcut_moves_it_exactly_as_full_integration() -> None:
+    from rigconsole.sim.arm import SimArm
+
+    clock = ManualClock()
+    fast = SimArm(CFG.arm, clock)
+    slow = _AlwaysIntegrating(SimArm(CFG.arm, clock))
+    for arm in (fast, slow):
+        arm.initialize()
+        arm.home()
+    rng = np.random.default_rng(3)
+    q = fast.read_joints()
+    for step in range(600):
+        if step % 100 < 40:  # moves, then rests at the same setpoint
+            q = q + rng.uniform(-0.01, 0.01, 5)
+        for arm in (fast, slow):
+            arm.send_setpoint(q)
+        if step % 150 == 149:
+            fast.stop()
+            slow.stop()
+        clock.advance(0.01)
+        np.testing.assert_array_equal(fast.read_joints(), slow.read_joints())
+        np.testing.assert_array_equal(fast.read_velocity(), slow.read_velocity())
+    assert not fast._moving  # it came to rest and now skips the integration

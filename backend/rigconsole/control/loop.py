@@ -62,14 +62,19 @@ class TickStats:
     overruns: int = 0
 
     def summary(self) -> dict[str, float]:
-        def pct(values: deque[float], q: float) -> float:
-            return float(np.percentile(np.fromiter(values, float), q) * 1000) if values else 0.0
+        def pct(values: deque[float]) -> tuple[float, float]:
+            """(p50, p99) in ms, in one pass."""
+            if not values:
+                return 0.0, 0.0
+            p50, p99 = np.percentile(np.fromiter(values, float), (50, 99)) * 1000
+            return float(p50), float(p99)
 
+        period, compute = pct(self.periods_s), pct(self.compute_s)
         return {
-            "period_ms_p50": pct(self.periods_s, 50),
-            "period_ms_p99": pct(self.periods_s, 99),
-            "compute_ms_p50": pct(self.compute_s, 50),
-            "compute_ms_p99": pct(self.compute_s, 99),
+            "period_ms_p50": period[0],
+            "period_ms_p99": period[1],
+            "compute_ms_p50": compute[0],
+            "compute_ms_p99": compute[1],
             "period_ms_max": max(self.periods_s, default=0.0) * 1000,
             "compute_ms_max": max(self.compute_s, default=0.0) * 1000,
             "overruns": float(self.overruns),

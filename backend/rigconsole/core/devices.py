@@ -18,6 +18,11 @@ from rigconsole.errors import BadRequest
 from rigconsole.hardware.errors import DeviceError, DeviceTimeout
 
 POLL_PERIOD_S = 0.1
+# at rest (nothing moving, nothing commanded for ACTIVE_HOLD_S) the readings only feed the
+# display: they are polled at this period instead (a serial round trip each, on the real rig
+# too); any motion, a PTU command or a changed PTU reading returns to POLL_PERIOD_S at once
+IDLE_POLL_PERIOD_S = 0.5
+ACTIVE_HOLD_S = 3.0
 RECONNECT_PERIOD_S = 2.0
 
 DeviceEvent = Callable[[str, str, dict[str, Any]], None]
@@ -37,9 +42,20 @@ class _Reading:
 
 
 class PolledDevices:
-    def __init__(self, cfg: ConsoleConfig, devices: Devices, on_event: DeviceEvent) -> None:
+    def __init__(
+        self,
+        cfg: ConsoleConfig,
+        devices: Devices,
+        on_event: DeviceEvent,
+        busy: Callable[[], bool] = lambda: True,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.devices = devices
         self.on_event = on_event
+        self.busy = busy  # the core: the arm moving, homing, a scan or a plan
+        self.clock = clock
+        self._active_until = -float("inf")
+        self._last_read_s = -float("inf")
         self.ptu_limits_rad = (-2.77, 2.77, -0.81, 0.52)
         self._ptu = _Reading("ptu")
         self._range = _Reading("range")
@@ -121,11 +137,22 @@ class PolledDevices:
             return False
 
     # ---- the poller ----------------------------------------------------------------------
+    def read_due(self) -> bool:
+        """Whether the poller reads the devices now: every period while anything moves or
+        was commanded lately, every ``IDLE_POLL_PERIOD_S`` at rest."""
+        now = self.clock()
+        if self.busy() or now < self._active_until:
+            return True
+        return now - self._last_read_s >= IDLE_POLL_PERIOD_S - 1e-9
+
     def _poll(self) -> None:
         last_retry = 0.0
         while not self._stop.wait(POLL_PERIOD_S):
             now = time.monotonic()
             retry = now - last_retry > RECONNECT_PERIOD_S
+            if not (self.read_due() or retry):
+                continue
+            self._last_read_s = self.clock()
             if not self._ptu.fault or (retry and self._connect_ptu()):
                 with contextlib.suppress(DeviceError):  # recorded as the PTU's fault
                     self.ptu_read()
@@ -138,6 +165,8 @@ class PolledDevices:
     # ---- calls ---------------------------------------------------------------------------
     def ptu_read(self) -> tuple[float, float]:
         pos: tuple[float, float] = self._call(self._ptu, self.devices.ptu.read_position)
+        if pos != self._ptu.value:  # still moving: keep reading at the full rate
+            self._active_until = self.clock() + ACTIVE_HOLD_S
         self._ptu.value, self._ptu.t_s = pos, time.monotonic()
         return pos
 
@@ -147,12 +176,14 @@ class PolledDevices:
             field = "pan_rad" if not pmin <= pan_rad <= pmax else "tilt_rad"
             lo, hi = (pmin, pmax) if field == "pan_rad" else (tmin, tmax)
             raise BadRequest(f"{field} must be within [{lo:.3f}, {hi:.3f}]", field=field)
+        self._active_until = self.clock() + ACTIVE_HOLD_S
         sent: tuple[float, float] = self._call(
             self._ptu, lambda: self.devices.ptu.move_to(pan_rad, tilt_rad)
         )
         return sent
 
     def ptu_set_speed(self, pan_rad_s: float, tilt_rad_s: float) -> tuple[float, float]:
+        self._active_until = self.clock() + ACTIVE_HOLD_S
         sent: tuple[float, float] = self._call(
             self._ptu, lambda: self.devices.ptu.set_speed(pan_rad_s, tilt_rad_s)
         )

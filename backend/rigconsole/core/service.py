@@ -36,7 +36,7 @@ from rigconsole.control.commands import (
 from rigconsole.control.guard import CollisionGuard, GuardStatus
 from rigconsole.control.loop import LoopSnapshot, ServoLoop
 from rigconsole.control.servo import ServoState, trajectory_index
-from rigconsole.core.arbiter import Action, ArmFlags, MotionArbiter
+from rigconsole.core.arbiter import Action, ArmFlags, MotionArbiter, Phase
 from rigconsole.core.devices import PolledDevices
 from rigconsole.core.publish_gate import PublishGate
 from rigconsole.core.registry import Devices
@@ -51,8 +51,10 @@ log = logging.getLogger(__name__)
 
 EventSink = Callable[[str, str, dict[str, Any], str], None]  # kind, message, data, role
 _AT_REST_RAD_S = 1e-3
-_TIMING_EVERY = 25
+_TIMING_EVERY = 100  # ticks: the timing figures refresh once a second at 100 Hz
 _REST_PUBLISH_PERIOD_S = 0.1  # at rest the published state only refreshes its tick and time
+# nothing moves in these (the device poller reads the PTU and the sensors slower then)
+_RESTING_PHASES = (Phase.WARMING_UP, Phase.NOT_INITIALIZED, Phase.NOT_HOMED, Phase.IDLE)
 
 
 class CoreService:
@@ -85,7 +87,7 @@ class CoreService:
         self.arbiter = MotionArbiter()
         self.loop = ServoLoop(cfg.arm, cfg.servo, devices.arm, self.kin, clock, guard=self.guard)
         self.loop.status_listeners.append(self._on_status)
-        self.polled = PolledDevices(cfg, devices, self._device_event)
+        self.polled = PolledDevices(cfg, devices, self._device_event, busy=self._busy)
         self._publish = publish
         self._gate = PublishGate(_REST_PUBLISH_PERIOD_S)
         self._plan: PlanRun | None = None
@@ -232,6 +234,13 @@ class CoreService:
         if self._timing_cache is None or tick - self._timing_tick >= _TIMING_EVERY:
             self._timing_cache, self._timing_tick = self.loop.stats.summary(), tick
         return self._timing_cache
+
+    def _busy(self) -> bool:
+        """Anything moving or running: the arm's setpoint, homing, a scan, a plan."""
+        snap = self.loop.snapshot()
+        if float(np.max(np.abs(snap.setpoint_qd_rad_s))) > 0.0 or self.devices.arm.busy:
+            return True
+        return self.arbiter.phase(self.flags()) not in _RESTING_PHASES
 
     def flags(self) -> ArmFlags:
         arm = self.devices.arm

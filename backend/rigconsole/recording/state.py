@@ -1,8 +1,9 @@
 """One core state (core/state.py ``CoreState``, as the web process reads it each tick) into the
 recording's messages: ``/rig/servo`` and ``/joint_states`` every tick, ``/tcp``, ``/guard``
 every tick, ``/commands`` when a new command arrives, ``/ptu`` and ``/ranges`` when the device
-has a new reading, ``/tf`` at ``tf_rate_hz``. Pure: it keeps only what it needs to tell "new"
-from "same as before"."""
+has a new reading, ``/tf`` at ``tf_rate_hz``. At rest (nothing but the tick and the clock
+changed) one record every ``REST_PERIOD_S``; any change is recorded on the tick it shows.
+Pure: it keeps only what it needs to tell "new" from "same as before"."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ if TYPE_CHECKING:
     from rigconsole.core.state import CoreState
 
 Message = tuple[str, int, bytes]  # topic, log time (Unix ns), payload
+REST_PERIOD_S = 0.5
 Distances = Callable[[tuple[float, ...]], list[float]]
 
 
@@ -44,6 +46,8 @@ class StateEncoder:
         self._last_command: tuple[Any, ...] | None = None
         self._last_ptu_t = -1.0
         self._last_range_t = -1.0
+        self._last_key: tuple[Any, ...] | None = None
+        self._last_written_s = -1e18
 
     def t_ns(self, mono_s: float) -> int:
         return round((mono_s + self.offset_s) * 1e9)
@@ -52,6 +56,10 @@ class StateEncoder:
         loop = state.loop
         if loop.tick == self._last_tick:
             return []
+        key = _content_key(state)
+        if key == self._last_key and loop.t_s - self._last_written_s < REST_PERIOD_S:
+            return []  # at rest: only the tick and the clock changed (a record every 0.5 s)
+        self._last_key, self._last_written_s = key, loop.t_s
         self._last_tick = loop.tick
         t_ns = self.t_ns(loop.t_s)
         q = loop.measured_q_rad.tolist()
@@ -146,3 +154,19 @@ class StateEncoder:
                    "fault": ranges.fault}  # fmt: skip
             out.append((ch.RANGES.topic, t_ns, ch.encode_json(rec)))
         return out
+
+
+def _content_key(state: CoreState) -> tuple[Any, ...]:
+    """What a record shows, without the tick and the clock: equal keys, nothing new."""
+    loop, g = state.loop, state.guard
+    guard = None
+    if g is not None:
+        guard = (g.status, g.clearance_m, g.reason, g.override, g.unmapped, g.no_map, g.stops,
+                 g.map_id, g.map_points, g.speed_scale, g.closest_capsule, g.obstacle)  # fmt: skip
+    return (
+        loop.measured_q_rad.tobytes(), loop.setpoint_q_rad.tobytes(),
+        loop.setpoint_qd_rad_s.tobytes(), loop.status, loop.mode, loop.speed_level,
+        loop.command_source, loop.command_seq, state.command_id, state.phase, state.gripper_m,
+        state.homed, guard, tuple(state.ptu.value), state.ptu.fault, tuple(state.ranges.value),
+        state.ranges.fault,
+    )  # fmt: skip

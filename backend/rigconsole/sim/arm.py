@@ -34,6 +34,7 @@ class SimArm:
         self._q = home.copy() if start_q_rad is None else np.asarray(start_q_rad, dtype=float)
         self._qd = np.zeros(5)
         self._target = self._q.copy()
+        self._moving = False  # False: at rest at the target (nothing to integrate)
         self._gripper_m = 0.0
         self._gripper_target_m = 0.0
         self._t = clock.now()
@@ -76,6 +77,7 @@ class SimArm:
         with self._lock:
             self._t = self._clock.now()
             self._q, self._target, self._qd = home.copy(), home.copy(), np.zeros(5)
+            self._moving = False
             self._gripper_m = self._gripper_target_m = 0.0
             self._initialized = self._homed = False
             self._fault = None
@@ -107,6 +109,7 @@ class SimArm:
                 self._q = np.array(self._cfg.named_poses["home"], dtype=np.float64)
                 self._qd[:] = 0.0
                 self._target = self._q.copy()
+                self._moving = False
             self._homed = True
         finally:
             self._busy = None
@@ -118,6 +121,8 @@ class SimArm:
         with self._lock:
             self._advance()
             if self._initialized and self._busy is None:
+                if self._moving or sent.tobytes() != self._target.tobytes():
+                    self._moving = True
                 self._target = sent
         return sent
 
@@ -149,6 +154,7 @@ class SimArm:
             # brake at full deceleration: aim at the stopping point
             stop_dist = self._qd * np.abs(self._qd) / (2 * self._a_max)
             self._target = np.clip(self._q + stop_dist, self._q_min, self._q_max)
+            self._moving = True
 
     def close(self) -> None:
         self.stop()
@@ -159,21 +165,22 @@ class SimArm:
         with self._lock:
             self._advance()
             self._q, self._target, self._qd = q.copy(), q.copy(), np.zeros(5)
+            self._moving = False
 
     # ---- integration ---------------------------------------------------------------------
     def _advance(self) -> None:
         now = self._clock.now()
         remaining = now - self._t
         self._t = now
-        at_rest = not np.any(self._qd) and np.array_equal(self._q, self._target)
-        if at_rest and self._gripper_m == self._gripper_target_m:
-            return
+        if not self._moving and self._gripper_m == self._gripper_target_m:
+            return  # at rest at the target: the integration below would change nothing
         # at most _MAX_SUBSTEPS per call: a fast simulated clock must not starve the caller
         step_s = max(_MAX_SUBSTEP_S, remaining / _MAX_SUBSTEPS)
         while remaining > 1e-12:
             dt = min(step_s, remaining)
             remaining -= dt
             self._substep(dt)
+        self._moving = bool(np.any(self._qd)) or not np.array_equal(self._q, self._target)
 
     def _substep(self, dt: float) -> None:
         err = self._target - self._q
@@ -182,6 +189,14 @@ class SimArm:
         dv = np.clip(v_des - self._qd, -self._a_max * dt, self._a_max * dt)
         self._qd = self._qd + dv
         self._q = np.clip(self._q + self._qd * dt, self._q_min, self._q_max)
+        # settle: a joint that can brake to zero within one step and is within one step of
+        # its target stops there (the discrete approach above otherwise chatters around it
+        # for ever, a limit cycle of +-0.01 rad/s that no servo drive shows)
+        a_dt = self._a_max * dt
+        settled = (np.abs(self._target - self._q) <= a_dt * dt) & (np.abs(self._qd) <= a_dt)
+        if settled.any():
+            self._q = np.where(settled, self._target, self._q)
+            self._qd = np.where(settled, 0.0, self._qd)
         # the gripper's lead screw runs at constant speed
         g_err = self._gripper_target_m - self._gripper_m
         g_step = self._cfg.gripper.speed_m_s * dt

@@ -4,9 +4,10 @@ Why this shape. viser runs its own HTTP+WS server on a daemon thread with its ow
 (WEBSTACK.md §3); its handle setters are thread-safe and its per-client buffers cull superseded
 updates, so a slow viewer only ever gets the newest state. The control loop never touches the
 view: this service *reads* ``rig.loop.snapshot()``, ``rig.guard.report()``,
-``rig.world.current()`` and the PTU/range readings at ``rate_hz`` (30 Hz) on its own thread,
-paced, sends only what changed, and coalesces everything by construction (one update per
-period, whatever happened in between). viser is bound to 127.0.0.1 only: it has no
+``rig.world.current()`` and the PTU/range readings at ``rate_hz`` (30 Hz) while a viewer is
+connected (every ``UNWATCHED_PERIOD_S`` otherwise) on its own thread, paced, sends only what
+changed, and coalesces everything by construction (one update per period, whatever happened
+in between). viser is bound to 127.0.0.1 only: it has no
 authentication, so viewers reach it through the console's port (:mod:`rigconsole.api.viz_proxy`).
 """
 
@@ -35,6 +36,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 DEFAULT_RATE_HZ = 30.0
+UNWATCHED_PERIOD_S = 0.5  # the scene's update period while no viewer is connected
 # a running scan's points are re-sent at most this often (the cloud grows; pace it)
 SCAN_FLUSH_PERIOD_S = 0.2
 # distance colouring follows the moving arm at most this often, and only for small clouds
@@ -80,6 +82,8 @@ class VizService:
         self.errors = 0
         self.proxy_dropped: dict[str, int] = {}
         self._stop = threading.Event()
+        self._wake = threading.Event()  # a viewer connected, or stop(): update at once
+        self.server.on_client_connect(lambda _client: self._wake.set())
         self._paused = False
         self._thread: threading.Thread | None = None
 
@@ -131,6 +135,7 @@ class VizService:
 
     def stop(self) -> None:
         self._stop.set()
+        self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
@@ -142,9 +147,12 @@ class VizService:
         self._paused = paused
 
     def _run(self) -> None:
-        period = 1.0 / self.rate_hz
         next_t = time.monotonic()
         while not self._stop.is_set():
+            # nobody watching: keep viser's scene (what a new viewer receives) fresh at a
+            # slow rate; a viewer's connection wakes the loop at once
+            watched = bool(self.server.get_clients())
+            period = 1.0 / self.rate_hz if watched else UNWATCHED_PERIOD_S
             t0 = time.perf_counter()
             try:
                 if not self._paused:
@@ -158,7 +166,9 @@ class VizService:
             delay = next_t - time.monotonic()
             if delay < -period:  # fell behind (a big cloud): pace from now, never burst
                 next_t, delay = time.monotonic(), period / 2
-            self._stop.wait(max(delay, 0.001))
+            if self._wake.wait(max(delay, 0.001)):
+                self._wake.clear()
+                next_t = time.monotonic()
 
     # ---- the plan (called by the planner, any thread) --------------------------------------
     def show_plan(self, q_waypoints_rad: F64) -> None:
