@@ -115,7 +115,7 @@ def test_a_frozen_web_process_stops_the_arm_like_a_lost_link(served: Served) -> 
             assert not frozen.web_link_ok
             assert frozen.loop.status in ("stopping", "idle")
             ticks = frozen.loop.tick
-            time.sleep(0.1)
+            time.sleep(0.25)  # at rest the core publishes every 0.1 s (core/publish_gate.py)
             assert _core_state(reader).loop.tick > ticks  # the core keeps ticking alone
         finally:
             os.kill(served.proc.pid, signal.SIGCONT)

@@ -229,7 +229,7 @@ class CoreClient:
     def state(self) -> CoreState:
         """The newest state the core published (the last one seen, if the core is down)."""
         link = self._link
-        if link is not None:
+        if link is not None and link.reader.sequence() != self._last_seq:  # else: held already
             got = link.reader.read()
             if got is not None and got[0] != self._last_seq:
                 self._last_seq = got[0]

@@ -70,6 +70,12 @@ class SeqlockReader:
         self._capacity = self._shm.size - _HEADER.size
         self._buf = _buffer(self._shm)
 
+    def sequence(self) -> int:
+        """The current sequence (odd while the writer writes): a reader that already holds
+        this snapshot need not copy it again."""
+        seq: int = _SEQ.unpack_from(self._buf, 0)[0]
+        return seq
+
     def read(self, *, retries: int = 200) -> tuple[int, bytes] | None:
         """(sequence, payload) of the newest complete snapshot; None before the first one."""
         buf = self._buf

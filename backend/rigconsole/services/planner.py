@@ -78,6 +78,7 @@ class PlanService:
         self._previous: tuple[dict[str, Any], F64] | None = None
         self.params = ServoParams.from_config(rig.cfg.arm, rig.cfg.servo)
         self._closing = threading.Event()
+        self._started = threading.Event()  # a run began: the watcher wakes from its idle wait
         self._watcher = threading.Thread(target=self._watch, name="plan-watcher", daemon=True)
 
     def start(self) -> None:
@@ -95,6 +96,7 @@ class PlanService:
 
     def close(self) -> None:
         self._closing.set()
+        self._started.set()
         self._worker.shutdown(wait=False, cancel_futures=True)
 
     def _warmup(self) -> None:
@@ -288,6 +290,7 @@ class PlanService:
             rig.ptu_move(*entry.ptu_rad, source=f"plan:{plan_id}")
         entry.status = "executing"
         self._run = _Run(entry, rig.clock.now())
+        self._started.set()
         self.store.set_status(plan_id, "executing")
         rig.events.record(
             "plan_execute", f"executing plan {plan_id}", role=role, data={"id": plan_id}
@@ -335,7 +338,9 @@ class PlanService:
     def _watch(self) -> None:
         while not self._closing.wait(0.02):
             run = self._run
-            if run is None:
+            if run is None:  # nothing runs: sleep until a run starts (or 1 s passes)
+                self._started.wait(1.0)
+                self._started.clear()
                 continue
             if not self.rig.core.up:  # the core died: nothing drives the arm any more
                 self._finish(run, "aborted", "the control core stopped")

@@ -57,7 +57,7 @@ class SimRig:
         self._contacts = 0
         self._true_clearance_m = float("inf")
         self._truth_lock = threading.Lock()
-        self._observed_q: F64 | None = None
+        self._observed_q: bytes | None = None  # the joints last observed, as bytes
         self._observed_world = self.world.version
         # scenario faults (core/sim_requests.py): a sensor index -> the voltage it is stuck at
         self.range_stuck_v: dict[int, float] = {}
@@ -93,12 +93,13 @@ class SimRig:
         """Called every control tick with the measured joints: counts ticks in contact. The
         exact clearance is recomputed only when the arm or the world has moved."""
         same_world = self._observed_world == self.world.version
-        if same_world and self._observed_q is not None and np.array_equal(q_rad, self._observed_q):
+        q = np.asarray(q_rad, dtype=np.float64)
+        if same_world and q.tobytes() == self._observed_q:  # bytes: cheaper than array_equal
             clearance = self._true_clearance_m
         else:
             self._observed_world = self.world.version
-            clearance = self.true_clearance_m(q_rad)
-            self._observed_q = np.array(q_rad, dtype=np.float64)
+            clearance = self.true_clearance_m(q)
+            self._observed_q = q.tobytes()
         with self._truth_lock:
             self._true_clearance_m = clearance
             if clearance < 0.0:
