@@ -45,12 +45,14 @@ def soak() -> list[dict[str, Any]]:
     return [json.loads(x) for x in done.stdout.splitlines() if x.startswith("{")]
 
 
-# A known regression, to be fixed first (closing note of session 3): since the flight recorder
-# and the live map were merged, the server's RSS grows ~80 MB/min during the 3-minute churn
-# (633 -> 803 MB) and one churn task held a sample past the 60 s quiesce. Non-strict: the
-# test still runs and reports; it passes again once the growth is found.
-@pytest.mark.xfail(reason="RSS grows ~80 MB/min under churn since the recorder and live map "
-                   "merge; a churn task outlasts the 60 s quiesce", strict=False)  # fmt: skip
+# A known regression, reduced but not fixed (closing note of session 4): since the flight
+# recorder and the live map were merged the server's RSS grew ~80 MB/min under churn; the 3D
+# view's unknown-space shell allocated ~50 MB of temporaries several times a second and was
+# the largest part (bounded now). A 3-minute soak at 05:15 (calm) still gave 787 MB/h after
+# the warm-up (633 -> 850 MB, flattening) and 8 samples after it: above the 500 MB/h bound.
+# Non-strict: the test still runs and reports (it passed in the full run at 05:10).
+@pytest.mark.xfail(reason="RSS still grows ~790 MB/h under churn after the warm-up (was ~4800 "
+                   "MB/h); see the module's notes", strict=False)  # fmt: skip
 @pytest.mark.timeout(450)
 def test_soak_churns_without_growth(soak: list[dict[str, Any]]) -> None:
     s = soak[-1]

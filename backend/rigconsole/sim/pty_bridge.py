@@ -61,7 +61,7 @@ class PtyBridge:
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                ready, _, _ = select.select([self._master], [], [], 0.25)
+                ready, _, _ = select.select([self._master], [], [], 0.05)
             except (OSError, ValueError):
                 return
             if not ready:
