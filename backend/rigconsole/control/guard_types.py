@@ -81,6 +81,13 @@ class GuardReport:
     unknown_distance_m: float | None = None
     unknown_speed_cap: float = 1.0
 
+    def signature(self) -> tuple[object, ...]:
+        """What a reader of the report sees change, without the fields that age with the
+        clock (``map_age_s``, the holds' ``expires_in_s``): equal signatures, nothing new."""
+        return (self.status, self.clearance_m, self.reason, self.override, self.unmapped,
+                self.unmapped_line, self.no_map, self.stops, self.map_id, self.map_points,
+                self.speed_scale, self.closest_capsule, self.obstacle)  # fmt: skip
+
 
 @dataclass(frozen=True)
 class Hold:

@@ -149,11 +149,7 @@ class CoreService:
         """Everything in the published state except the tick, the clock and the timing
         figures, cheaply: equal signatures mean a reader would see nothing new."""
         arm, report, plan = self.devices.arm, self.guard.report(), self._plan
-        guard = None
-        if report is not None:
-            guard = (report.status, report.clearance_m, report.reason, report.override,
-                     report.unmapped, report.unmapped_line, report.stops, report.map_id,
-                     report.speed_scale, report.closest_capsule, report.obstacle)  # fmt: skip
+        guard = None if report is None else report.signature()
         return (
             self._changes,
             snap.status, snap.mode, snap.speed_level, snap.command_source, snap.command_seq,

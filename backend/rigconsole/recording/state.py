@@ -158,11 +158,8 @@ class StateEncoder:
 
 def _content_key(state: CoreState) -> tuple[Any, ...]:
     """What a record shows, without the tick and the clock: equal keys, nothing new."""
-    loop, g = state.loop, state.guard
-    guard = None
-    if g is not None:
-        guard = (g.status, g.clearance_m, g.reason, g.override, g.unmapped, g.no_map, g.stops,
-                 g.map_id, g.map_points, g.speed_scale, g.closest_capsule, g.obstacle)  # fmt: skip
+    loop = state.loop
+    guard = None if state.guard is None else state.guard.signature()
     return (
         loop.measured_q_rad.tobytes(), loop.setpoint_q_rad.tobytes(),
         loop.setpoint_qd_rad_s.tobytes(), loop.status, loop.mode, loop.speed_level,
