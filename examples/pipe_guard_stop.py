@@ -96,10 +96,12 @@ def local_scan_at(client: httpx.Client, target_m: list[float]) -> int:
     hx, hy, hz = HEAD_AT_SCAN_M
     dx, dy, dz = target_m[0] - hx, target_m[1] - hy, target_m[2] - hz
     pan, tilt = math.atan2(dy, dx), math.atan2(dz, math.hypot(dx, dy))
+    # point the cameras there too; the scan's grid goes where asked, wherever the head is now
     r = client.put("/api/ptu", json={"pan_rad": pan, "tilt_rad": tilt})
     assert r.status_code == 200, r.text
+    body = {**LOCAL_SCAN, "centre_pan_rad": pan, "centre_tilt_rad": tilt}
     for _attempt in range(3):  # a device fault mid-scan fails it: wait for the driver, rescan
-        scan_id: int = post(client, "/api/scans", LOCAL_SCAN)["id"]
+        scan_id: int = post(client, "/api/scans", body)["id"]
         done = wait(client, "the local scan", lambda i=scan_id: finished(client, i))
         if done["status"] == "complete":
             break

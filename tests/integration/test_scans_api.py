@@ -191,6 +191,42 @@ def test_a_local_scan_keeps_one_point_per_step_and_sensor(client: TestClient) ->
     assert 0 < done["point_count"] <= 2 * 15
 
 
+def test_a_local_scan_centres_where_asked_even_while_the_ptu_is_still_on_its_way(
+    client: TestClient,
+) -> None:
+    """PUT /ptu returns before the head arrives; a local scan started at once used to centre on
+    wherever the head was on its way (a tester's rescan of a moved pipe then looked elsewhere
+    and the guard never learnt of it). An explicit centre is where the grid goes."""
+    body = {"kind": "local", "half_width_pan_rad": 0.07, "half_width_tilt_rad": 0.035,
+            "step_rad": 0.035, "centre_pan_rad": 0.6, "centre_tilt_rad": -0.1}  # fmt: skip
+    put = client.put("/api/ptu", headers=OP, json={"pan_rad": -0.6, "tilt_rad": 0.2})
+    assert put.status_code == 200
+    scan_id = start_scan(client, body)
+    done = finished(client, scan_id)
+    assert done["status"] == "complete", done["message"]
+    coverage = done["coverage"]
+    assert coverage["centre"] == [0.6, -0.1]
+    assert coverage["fraction"] == 1.0, coverage  # every step of the grid around the centre
+    assert done["reading_count"] == 5 * 3
+
+
+def test_a_local_scans_centre_is_checked_before_anything_moves(client: TestClient) -> None:
+    post = lambda body: client.post("/api/scans", headers=OP, json=body)  # noqa: E731
+    listed = lambda: client.get("/api/scans", headers=SUP).json()["scans"]  # noqa: E731
+    before = listed()
+    for body, field in [
+        ({"kind": "local", "centre_pan_rad": 0.1}, "centre_tilt_rad"),  # half a centre
+        ({"kind": "local", "centre_tilt_rad": 0.1}, "centre_pan_rad"),
+        ({"kind": "main", "centre_pan_rad": 0.1, "centre_tilt_rad": 0.0}, "centre_pan_rad"),
+        ({"kind": "local", "centre_pan_rad": 9.0, "centre_tilt_rad": 0.0}, "centre_pan_rad"),
+        ({"kind": "local", "centre_pan_rad": 0.0, "centre_tilt_rad": -9.0}, "centre_tilt_rad"),
+    ]:
+        r = post(body)
+        assert r.status_code == 422, (body, r.text)
+        assert field in r.text, (body, r.text)
+    assert listed() == before  # no scan was created
+
+
 def test_cancel_ends_the_scan_cancelled_with_its_points(client: TestClient) -> None:
     scan_id = start_scan(client, LONG)
     wait_for(

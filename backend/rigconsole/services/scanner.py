@@ -180,6 +180,8 @@ class ScanService:
         if kind not in ("main", "local"):
             raise BadRequest("kind must be 'main' or 'local'", field="kind")
         params = self.params_for(kind, overrides)
+        if centre_rad is not None:
+            self._check_centre(centre_rad)
         rig = self.rig
         with self._lock:
             q = self._ready_to_scan()
@@ -196,6 +198,16 @@ class ScanService:
         )
         self._launch(scan)
         return scan_id
+
+    def _check_centre(self, centre_rad: tuple[float, float]) -> None:
+        pmin, pmax, tmin, tmax = self.rig.ptu_limits_rad
+        pan, tilt = centre_rad
+        if not pmin <= pan <= pmax:
+            raise BadRequest(f"centre_pan_rad must be within [{pmin:.3f}, {pmax:.3f}]",
+                             field="centre_pan_rad")  # fmt: skip
+        if not tmin <= tilt <= tmax:
+            raise BadRequest(f"centre_tilt_rad must be within [{tmin:.3f}, {tmax:.3f}]",
+                             field="centre_tilt_rad")  # fmt: skip
 
     def resume(self, scan_id: int, role: str) -> int:
         """Rescan only the missing part of an ``incomplete`` scan, at the same arm pose; its

@@ -34,7 +34,8 @@ def _state(rig: RigService) -> PtuState:
 
 @router.get("", response_model=PtuState)
 def get_ptu(rig: RigDep, _role: ReaderDep) -> PtuState:
-    """Last PTU position (polled at 10 Hz) and the limits the unit reported."""
+    """Last PTU position (polled at 10 Hz while anything moves, 2 Hz at rest; ``age_s`` says
+    how old) and the limits the unit reported."""
     return _state(rig)
 
 

@@ -59,6 +59,26 @@ class ScanRequest(StrictBody):
     half_width_tilt_rad: Finite | None = Field(None, description="local: +- tilt, radians")
     step_rad: Finite | None = Field(None, description="local: step, radians")
     repetitions: Literal[5, 7] | None = Field(None, description="local: readings per step")
+    centre_pan_rad: Finite | None = Field(
+        None, description="local: the grid's centre, pan, radians (default: where the PTU is)"
+    )
+    centre_tilt_rad: Finite | None = Field(
+        None, description="local: the grid's centre, tilt, radians (give both or neither)"
+    )
+
+    def centre_rad(self) -> tuple[float, float] | None:
+        """The local grid's explicit centre; a typed 400 when half given or on a main scan."""
+        pan, tilt = self.centre_pan_rad, self.centre_tilt_rad
+        if pan is None and tilt is None:
+            return None
+        if self.kind != "local":
+            raise BadRequest("a centre is for a local scan", field="centre_pan_rad")
+        if pan is None or tilt is None:
+            field = "centre_pan_rad" if pan is None else "centre_tilt_rad"
+            raise BadRequest(
+                "give both centre_pan_rad and centre_tilt_rad, or neither", field=field
+            )
+        return (pan, tilt)
 
 
 class ScanStarted(BaseModel):
@@ -94,9 +114,14 @@ def _record(rig: RigService, scan_id: int) -> dict[str, Any]:
     dependencies=[rate_limited("scans")],
 )
 async def start_scan(body: ScanRequest, rig: RigDep, role: OperatorDep) -> ScanStarted:
-    """Start a scan (the arm must be homed and still; it is held still until the scan ends)."""
-    overrides = body.model_dump(exclude_none=True, exclude={"kind"})
-    scan_id = await run_in_threadpool(rig.scanner.start, body.kind, overrides, role.value)
+    """Start a scan (the arm must be homed and still; it is held still until the scan ends).
+    A local scan centres on ``centre_pan_rad``/``centre_tilt_rad`` when given, else on where the
+    PTU points when the scan starts (still on its way after a PUT /ptu, it may be short of it)."""
+    centre = body.centre_rad()
+    overrides = body.model_dump(
+        exclude_none=True, exclude={"kind", "centre_pan_rad", "centre_tilt_rad"}
+    )
+    scan_id = await run_in_threadpool(rig.scanner.start, body.kind, overrides, role.value, centre)
     return ScanStarted(id=scan_id)
 
 
