@@ -19,7 +19,7 @@ const HOLD_ACTIONS = new Set(["override", "unmapped"]);
 
 const ui = {
   mode: "joint", frame: "base", state: null, lease: null, role: null, connected: false, video: null,
-  deadman: false, notice: null, noticeUntil: 0, cfg: null, lastStateAt: 0,
+  deadman: false, notice: null, noticeUntil: 0, cfg: null, lastStateAt: 0, degradedUntil: 0,
 };
 let teleop, pad, keys, head, plot, remap, mapping;
 
@@ -179,14 +179,19 @@ function stopEverything(why) {
 }
 
 // ---- rendering ---------------------------------------------------------------------------
-// a degraded link (WAN latency, loss, late state) is shown at once, on the HUD and the pill
-const DEGRADED = { rttMs: 100, lossPct: 0.5, stateAgeMs: 300 };
+// a degraded link (WAN latency, loss, late state) is shown at once, on the HUD and the pill,
+// and stays shown for holdMs after the last bad figure (a warning that flickers off between
+// two late messages is not one an operator can read)
+const DEGRADED = { rttMs: 100, lossPct: 0.5, stateAgeMs: 300, holdMs: 3000 };
 
 function linkQuality() {
-  const f = teleop.linkFigures();
-  const stateAgeMs = ui.lastStateAt ? performance.now() - ui.lastStateAt : null;
-  const degraded = ui.connected && ((f.lastRttMs ?? 0) > DEGRADED.rttMs || f.lossPct > DEGRADED.lossPct
-    || (stateAgeMs ?? 0) > DEGRADED.stateAgeMs);
+  const now = performance.now();
+  const f = teleop.linkFigures(now);
+  const stateAgeMs = ui.lastStateAt ? now - ui.lastStateAt : null;
+  const bad = (f.lastRttMs ?? 0) > DEGRADED.rttMs || f.lossPct > DEGRADED.lossPct
+    || (stateAgeMs ?? 0) > DEGRADED.stateAgeMs;
+  if (bad) ui.degradedUntil = now + DEGRADED.holdMs;
+  const degraded = ui.connected && (bad || now < ui.degradedUntil);
   return { ...f, stateAgeMs, degraded };
 }
 

@@ -17,14 +17,22 @@ export class Teleop {
     this.pingLog = []; // [{t, lost}] over the last 10 s, for the loss figure
   }
 
-  // the link as the operator should see it: the latest RTT, ping loss over 10 s
+  // the link as the operator should see it: the latest RTT (at least as long as the oldest
+  // ping still unanswered has waited: a stalled link must not keep showing its last good RTT),
+  // ping loss over 10 s
   linkFigures(now = performance.now()) {
+    let waitingMs = 0;
     for (const [seq, t] of this.pings) {
       if (now - t > 1000) { this.pings.delete(seq); this.pingLog.push({ t, lost: true }); }
+      else waitingMs = Math.max(waitingMs, now - t);
     }
     while (this.pingLog.length && now - this.pingLog[0].t > 10000) this.pingLog.shift();
     const lost = this.pingLog.filter((p) => p.lost).length;
-    return { lastRttMs: this.lastRttMs ?? null, lossPct: this.pingLog.length ? (100 * lost) / this.pingLog.length : 0 };
+    const last = this.lastRttMs ?? null;
+    return {
+      lastRttMs: last === null ? null : Math.max(last, waitingMs),
+      lossPct: this.pingLog.length ? (100 * lost) / this.pingLog.length : 0,
+    };
   }
 
   get open() { return this.ws !== null && this.ws.readyState === WebSocket.OPEN; }

@@ -50,12 +50,17 @@ def test_degraded_link_shows_and_a_dropped_link_reconnects_to_the_same_lease(
             "document.getElementById('rtt').innerText.includes('DEGRADED')", timeout=5_000
         )
         shown_s = time.monotonic() - t0
-        assert page.evaluate("window.__console.ui.link.degraded") is True
-        pill = page.inner_text("#rtt")
-        assert "DEGRADED" in pill and "loss" in pill and "state" in pill
-        assert page.evaluate("window.__console.ui.link.lastRttMs") > 100
         print(f"\ndegraded link shown {shown_s * 1000:.0f} ms after the impairment began")
         assert shown_s < 1.0  # the HUD shows a degraded link within 1 s (641 ms at load 20+)
+        # the RTT figure catches up with the link (a ping still unanswered counts as it waits)
+        page.wait_for_function("window.__console.ui.link.lastRttMs > 100", timeout=5_000)
+        # and the warning holds while the link stays bad: it does not flicker off between two
+        # late messages (it once read "RTT 2 ms ... state 55 ms old" a moment after DEGRADED)
+        for _ in range(10):
+            pill = page.inner_text("#rtt")
+            assert "DEGRADED" in pill and "loss" in pill and "state" in pill, pill
+            assert page.evaluate("window.__console.ui.link.degraded") is True
+            time.sleep(0.1)
 
         proxy.down(5.0)  # the link drops for 5 s
         page.wait_for_function("window.__console.ui.connected === false", timeout=5_000)

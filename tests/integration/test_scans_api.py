@@ -211,7 +211,14 @@ def test_a_local_scan_centres_where_asked_even_while_the_ptu_is_still_on_its_way
 
 
 def test_a_local_scans_centre_is_checked_before_anything_moves(client: TestClient) -> None:
-    post = lambda body: client.post("/api/scans", headers=OP, json=body)  # noqa: E731
+    def post(body: dict[str, Any]) -> Any:  # scans are rate limited: wait out a 429
+        for _ in range(20):
+            r = client.post("/api/scans", headers=OP, json=body)
+            if r.status_code != 429:
+                return r
+            time.sleep(float(r.headers.get("Retry-After", "1")))
+        raise AssertionError("still rate limited")
+
     listed = lambda: client.get("/api/scans", headers=SUP).json()["scans"]  # noqa: E731
     before = listed()
     for body, field in [
