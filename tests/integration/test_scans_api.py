@@ -219,7 +219,7 @@ def test_a_local_scans_centre_is_checked_before_anything_moves(client: TestClien
             time.sleep(float(r.headers.get("Retry-After", "1")))
         raise AssertionError("still rate limited")
 
-    listed = lambda: client.get("/api/scans", headers=SUP).json()["scans"]  # noqa: E731
+    listed = lambda: [s["id"] for s in client.get("/api/scans", headers=SUP).json()["scans"]]  # noqa: E731
     before = listed()
     for body, field in [
         ({"kind": "local", "centre_pan_rad": 0.1}, "centre_tilt_rad"),  # half a centre
