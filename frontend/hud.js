@@ -75,6 +75,7 @@ function headDial(ctx, x, y, m) {
 }
 
 function banner(ctx, W, y, s, color) {
+  ctx.canvas.__hudText.push(s);
   ctx.font = "700 18px system-ui, sans-serif";
   const w = ctx.measureText(s).width + 28;
   plate(ctx, (W - w) / 2, y, w, 34, color);
@@ -135,6 +136,14 @@ export function drawHud(canvas, m) {
     const what = guard.status === "stopped" ? "COLLISION STOP" : "NEAR OBSTACLE";
     const col = guard.status === "stopped" ? COLORS.bad : COLORS.warn;
     banner(ctx, W, y, `${what}: ${c} (needs ${need}) · ${guard.closest_capsule ?? "?"}`, col); y += 42;
+  }
+  // never-observed space near the arm caps the speed (guard.unknown_policy): say why it is slow
+  if (guard && !guard.no_map && guard.unknown_distance_m !== null && guard.unknown_distance_m !== undefined
+      && guard.unknown_speed_cap < 1) {
+    const d = `${(guard.unknown_distance_m * 100).toFixed(1)} cm`;
+    const cap = `${Math.round(guard.unknown_speed_cap * 100)}%`;
+    banner(ctx, W, y, `UNSEEN SPACE ${d} away — speed capped to ${cap}: scan it to move freely`, COLORS.warn);
+    y += 42;
   }
   if (m.notice) banner(ctx, W, y, m.notice, COLORS.warn);
 }

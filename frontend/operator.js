@@ -253,7 +253,7 @@ function onState(msg) {
   span.textContent = `${g.status}${g.override ? " · OVERRIDE" : ""}${g.reason ? " · " + g.reason : ""}${g.no_map ? (g.unmapped ? " · NO MAP: acknowledged, capped speed" : " · NO MAP: hold \"Unmapped\" to move") : ""}`;
   $("st-guard").append(span);
   const c = g.clearance_m === null ? "beyond horizon" : `${(g.clearance_m * 100).toFixed(1)} cm`;
-  $("st-clear").textContent = `${c} (needs ${(g.margin_m * 100).toFixed(1)} cm) · closest ${g.closest_capsule ?? "—"} · map ${g.map_points ?? 0} pts`;
+  $("st-clear").textContent = `${c} (needs ${(g.margin_m * 100).toFixed(1)} cm) · closest ${g.closest_capsule ?? "—"} · map ${g.map_points ?? 0} pts${g.unknown_distance_m === null || g.unknown_distance_m === undefined ? "" : ` · unseen ${(g.unknown_distance_m * 100).toFixed(1)} cm${g.unknown_speed_cap < 1 ? ` (speed ≤ ${Math.round(g.unknown_speed_cap * 100)}%)` : ""}`}`;
   $("st-ptu").textContent = `pan ${deg(p.pan_rad)}° tilt ${deg(p.tilt_rad)}°${p.fault ? " · FAULT " + p.fault : ""}`;
   const sc = s.scan;
   $("st-scan").textContent = sc ? `#${sc.id} ${sc.kind} ${sc.status} ${Math.round((sc.progress ?? 0) * 100)}% · ${sc.point_count} pts` : "none";

@@ -255,3 +255,41 @@ def test_login_field_then_logout_button_end_to_end(server: str, browser: Any) ->
         assert page.evaluate("fetch('/api/state').then(r => r.status)") == 401
     finally:
         page.close()
+
+
+HUD_WITH = """async ([guard]) => {
+  const { drawHud } = await import("/static/hud.js");
+  const s = structuredClone(window.__console.ui.state);
+  Object.assign(s.guard, guard);
+  const canvas = document.createElement("canvas");
+  canvas.style.width = "1280px"; canvas.style.height = "720px";
+  document.body.append(canvas);
+  const m = { state: s, mode: "joint", frame: "base", deadman: false, connected: true,
+              lease: null, role: "operator", rttMs: 3, link: null, video: null, notice: null,
+              head: { on: false, yaw: null, pitch: null }, timeoutMs: 300 };
+  drawHud(canvas, m);
+  drawHud(canvas, m);  // dataset.text holds the previous frame's lines
+  canvas.remove();
+  return canvas.dataset.text;
+}"""
+
+
+def test_the_hud_says_when_unseen_space_caps_the_speed(server: str, browser: Any) -> None:
+    """The guard slows the arm near never-observed space (guard.unknown_policy); the HUD says
+    so, with the distance and the cap, instead of leaving the operator with a slow arm."""
+    page = open_console(browser, server, label="uma")
+
+    def hud(**guard: Any) -> str:
+        text: str = page.evaluate(HUD_WITH, [guard])
+        return text
+
+    try:
+        capped = hud(no_map=False, status="clear", unknown_distance_m=0.042, unknown_speed_cap=0.35)
+        assert "UNSEEN SPACE 4.2 cm away — speed capped to 35%" in capped, capped
+        free = hud(no_map=False, status="clear", unknown_distance_m=0.3, unknown_speed_cap=1.0)
+        assert "UNSEEN SPACE" not in free, free
+        no_map = hud(no_map=True, unmapped=False, status="no_map", unknown_distance_m=0.0,
+                     unknown_speed_cap=0.1)  # fmt: skip
+        assert "NO MAP" in no_map and "UNSEEN SPACE" not in no_map, no_map  # one reason shown
+    finally:
+        page.close()

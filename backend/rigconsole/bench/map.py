@@ -99,9 +99,9 @@ def _jog_sequence(env: EpisodeEnv, starts: F64, pipe_xyz: F64) -> dict[str, floa
             env.loop.command_velocity(Mode.XYZ, (float(d[0]), float(d[1]), float(d[2]), 0.0, 0.0),
                                       source="teleop")  # fmt: skip
             env.clock.advance(env.loop.params.dt_s)
-            t0 = time.process_time()  # CPU time: the machine is shared
+            t0 = time.thread_time()  # this thread's CPU time: the machine is shared
             env.loop.tick()
-            tick_s.append(time.process_time() - t0)
+            tick_s.append(time.thread_time() - t0)
         stops += len(env.stops) - before
         world, _ = true_clearances(env, env.arm.read_joints()[None])
         worst = min(worst, float(world[0]))
@@ -159,12 +159,21 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
     yield {"case": "local_rescan", "rays": len(s2.rays or ()), "update_ms": round(local_ms, 1),
            "update_cpu_ms": round(local_cpu, 1), "stale_points": int(np.count_nonzero(stale)),
            "true_points": int(np.count_nonzero(true)), "voxels": live.grid.counts()}  # fmt: skip
-    _use(env, live)
-    jog_after = _jog_sequence(env, starts, np.array(pipe.centre_m))
-    _use(env, live, with_unknown=False)
-    jog_points_only = _jog_sequence(env, starts, np.array(pipe.centre_m))
+    # the same jogs with and without the distance-to-unknown field, alternated so that drift
+    # in the machine's load falls on both alike; the field's cost is the difference
+    with_field: list[float] = []
+    without: list[float] = []
+    for _ in range(1 if quick else 3):
+        _use(env, live)
+        jog_after = _jog_sequence(env, starts, np.array(pipe.centre_m))
+        with_field.append(jog_after["tick_us_median"])
+        _use(env, live, with_unknown=False)
+        jog_points_only = _jog_sequence(env, starts, np.array(pipe.centre_m))
+        without.append(jog_points_only["tick_us_median"])
+    tick_with, tick_without = float(np.median(with_field)), float(np.median(without))
     yield {"case": "jogs", "starts": len(starts), "before": jog_before, "after": jog_after,
-           "after_without_unknown_field": jog_points_only}  # fmt: skip
+           "after_without_unknown_field": jog_points_only,
+           "tick_us_medians_with": with_field, "tick_us_medians_without": without}  # fmt: skip
     _use(env, live)
     field = env.guard.world.current().unknown
     lookup_us = math.nan
@@ -189,7 +198,9 @@ def run(*, quick: bool = False) -> Iterator[dict[str, Any]]:
         "min_true_clearance_m": round(
             min(jog_before["min_true_clearance_m"], jog_after["min_true_clearance_m"]), 4
         ),
-        "loop_tick_cpu_us_median_with_unknown": round(jog_after["tick_us_median"], 1),
-        "loop_tick_cpu_us_median_points_only": round(jog_points_only["tick_us_median"], 1),
+        "loop_tick_cpu_us_median_with_unknown": round(tick_with, 1),
+        "loop_tick_cpu_us_median_points_only": round(tick_without, 1),
+        "unknown_field_tick_cost_us": round(tick_with - tick_without, 1),
+        "unknown_field_tick_ratio": round(tick_with / tick_without, 3) if tick_without else None,
         "unknown_lookup_us_median": round(lookup_us, 2),
     }
