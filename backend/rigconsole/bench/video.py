@@ -114,8 +114,17 @@ async def _sweep_ptu(url: str, stop: asyncio.Event) -> None:
 
 
 async def _loop_p99_ms(http: httpx.AsyncClient) -> float:
-    state = (await http.get("/api/state")).json()
-    return float(state["loop"]["period_ms_p99"])
+    """The servo period p99 the console reports; a rate-limited read is waited out (the
+    viewers' polling shares the client's budget), another refusal says what it was."""
+    for _ in range(10):
+        r = await http.get("/api/state")
+        if r.status_code == 429:
+            await asyncio.sleep(float(r.headers.get("Retry-After", "1")))
+            continue
+        if r.status_code != 200:
+            raise RuntimeError(f"GET /api/state answered {r.status_code}: {r.text[:200]}")
+        return float(r.json()["loop"]["period_ms_p99"])
+    raise RuntimeError("GET /api/state stayed rate limited")
 
 
 async def _measure(
