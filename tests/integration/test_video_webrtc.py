@@ -14,7 +14,7 @@ import httpx
 import pytest
 
 from rigconsole.video.receiver import StereoReceiver
-from support.app import OP, OPERATOR, SUP, SUPERVISOR, settings
+from support.app import FAST_SIM, OP, OPERATOR, SUP, SUPERVISOR, settings
 from support.browser import live_server
 
 
@@ -195,3 +195,28 @@ def test_video_off_setting_refuses_offers_and_state_is_null(tmp_path: Path) -> N
         r = client.post("/api/webrtc/offer", json={"sdp": "v=0", "type": "offer"}, headers=OP)
         assert r.status_code == 409
         assert client.get("/api/state", headers=OP).json()["video"] is None
+
+
+def test_without_fanout_the_video_figures_are_served_with_the_rate_unknown(tmp_path: Path) -> None:
+    """Fan-out off (each viewer's sender encodes for itself): the bytes per eye are not counted
+    centrally, and /api/video and /api/state said so with null, which their schema refused:
+    both answered 500 as soon as a viewer watched (found by ``rigconsole bench video``)."""
+    cfg = tmp_path / "no-fanout.toml"
+    cfg.write_text(FAST_SIM.read_text() + "\n[video]\nfanout = false\n")
+    with live_server(settings(tmp_path, config_file=cfg)) as (url, _app):
+
+        async def watch() -> tuple[httpx.Response, httpx.Response]:
+            rx = StereoReceiver(url, OPERATOR)
+            await rx.start()
+            await rx.wait_frames(20)
+            async with httpx.AsyncClient(base_url=url, headers=SUP) as http:
+                video, state = await http.get("/api/video"), await http.get("/api/state")
+            await rx.close()
+            return video, state
+
+        video, state = _run(watch())
+    assert video.status_code == 200, video.text
+    assert state.status_code == 200, state.text
+    figures = state.json()["video"]
+    assert figures["fanout"] is False and figures["viewers"] >= 1 and figures["fps"] > 0
+    assert figures["mbps_per_eye"] is None and video.json()["mbps_per_eye"] is None

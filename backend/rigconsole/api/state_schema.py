@@ -191,7 +191,10 @@ class VideoStats(_Out):
     signal: bool
     fps: float
     fps_min: float
-    mbps_per_eye: float
+    mbps_per_eye: float | None = Field(
+        description="encoded Mbit/s per eye; null with fan-out off (each viewer's sender "
+        "encodes for itself and its bytes are not counted here)"
+    )
     encode_ms: float | None
     latency_ms: float | None
     clients: list[VideoClient]
