@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import threading
 
 import pytest
 
@@ -410,3 +411,40 @@ def test_true_pose_is_reported_in_radians(ptu: PtuD46Emulator, clock: ManualCloc
     rad_per_position = math.radians(185.1428 / 3600)
     assert pan_rad == pytest.approx(1000 * rad_per_position)
     assert tilt_rad == pytest.approx(-500 * rad_per_position)
+
+
+class _GatedClock(ManualClock):
+    """A clock whose sleep blocks until the test opens the gate (then advances)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.sleeping = threading.Event()
+        self.gate = threading.Event()
+
+    def sleep(self, duration_s: float) -> None:
+        self.sleeping.set()
+        assert self.gate.wait(10.0), "the test never opened the gate"
+        super().sleep(duration_s)
+
+
+def test_a_query_waiting_out_the_power_up_reset_does_not_hold_up_the_scenario_controls() -> None:
+    """A query during the power-up reset waits (in clock time) for the reset to end. It used to
+    wait holding the emulator's lock, so a fault or another power cycle asked meanwhile waited
+    too: on the core's request thread, for the whole reset (a sim reset answered 503
+    ``core_down`` after 5 s at a slow time scale)."""
+    clock = _GatedClock()
+    ptu = PtuD46Emulator(clock, echo=False, verbose=False)
+    ptu.power_cycle()  # busy for the reset
+    replies: list[bytes] = []
+    query = threading.Thread(target=lambda: replies.append(ptu.receive(b"PP ")), daemon=True)
+    query.start()
+    assert clock.sleeping.wait(5.0)  # the query is waiting out the reset
+    controls = threading.Thread(target=lambda: (ptu.fail_silently(False), ptu.power_cycle()),
+                                daemon=True)  # fmt: skip
+    controls.start()
+    controls.join(2.0)
+    blocked = controls.is_alive()
+    clock.gate.set()
+    query.join(5.0)
+    assert not blocked, "a scenario control waited for the reset behind the query"
+    assert not query.is_alive() and replies and b"*" in replies[0], replies

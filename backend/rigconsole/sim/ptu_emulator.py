@@ -208,27 +208,34 @@ class PtuD46Emulator:
     # ---- bytes in, bytes out ------------------------------------------------------------------
 
     def receive(self, data: bytes) -> bytes:
-        with self._lock:
-            now = self._clock.now()
-            if now < self._busy_until_s:
-                self._clock.sleep(self._busy_until_s - now)
-            if self._silent:
-                return b""
-            if self._garbage:
-                n = max(8, len(data))
-                return bytes(self._rng.randrange(0x80, 0x100) for _ in range(n)) + _CRLF
-            out, self._pending_out = self._pending_out, bytearray()
-            for byte in data:
-                if self._settings.echo:
-                    out.append(byte)
-                if byte in b" \r":
-                    token = self._buf.decode("latin-1")
-                    self._buf.clear()
-                    if token:
-                        out += self._execute(token)
-                elif byte != 0x0A and len(self._buf) < _MAX_TOKEN:
-                    self._buf.append(byte)
-            return bytes(out)
+        # input during a power-up reset waits until it has finished, without the lock: the
+        # scenario's controls (a fault, another power cycle) must not wait for the reset
+        while True:
+            with self._lock:
+                wait_s = self._busy_until_s - self._clock.now()
+                if wait_s <= 0:
+                    return self._answer(data)
+            self._clock.sleep(wait_s)
+
+    def _answer(self, data: bytes) -> bytes:
+        """The reply to ``data`` (the unit idle); under the lock."""
+        if self._silent:
+            return b""
+        if self._garbage:
+            n = max(8, len(data))
+            return bytes(self._rng.randrange(0x80, 0x100) for _ in range(n)) + _CRLF
+        out, self._pending_out = self._pending_out, bytearray()
+        for byte in data:
+            if self._settings.echo:
+                out.append(byte)
+            if byte in b" \r":
+                token = self._buf.decode("latin-1")
+                self._buf.clear()
+                if token:
+                    out += self._execute(token)
+            elif byte != 0x0A and len(self._buf) < _MAX_TOKEN:
+                self._buf.append(byte)
+        return bytes(out)
 
     def _execute(self, token: str) -> bytes:
         self.commands.append(token)
