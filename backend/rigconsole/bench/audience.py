@@ -2,13 +2,14 @@
 
 A real Janus (Debian's ``janus``) starts on loopback (bench/janus_proc.py) and ``rigconsole
 serve`` runs as a subprocess configured to publish to it (bench/served.py). After initialize +
-home, for each phase — 1, 10 and 30 subscribers through Janus, then 1 and 10 direct peers (the
-direct cap) — the viewers (aiortc, in a process of their own, counting encoded frames without
-decoding them; the first one decodes and reads the capture stamps for latency) watch for a
-window, and the bench reads the console's CPU (every process of its tree, /proc), Janus's CPU
-(separately), every subscriber's frames per second per eye, the latency p50/p95 and the servo
-period p99 from the state. One JSON line per phase; the last line is the summary with the
-issue's keys and targets as booleans. All figures come from the same run.
+home, for each phase (1, 10 and 30 subscribers through Janus, then 1 and 10 direct peers: the
+direct cap) the viewers watch for a window: aiortc receivers, n - 1 of them counting encoded
+frames without decoding, in processes of at most ``AUDIENCE_PER_PROCESS``, and one more in a
+process of its own decoding and reading the capture stamps for latency. The bench reads the
+console's CPU (every process of its tree, /proc), Janus's CPU (separately), every subscriber's
+frames per second per eye, the latency p50/p95 and the servo period p99 from the state. One
+JSON line per phase; the last line is the summary with the issue's keys and targets as
+booleans. All figures come from the same run.
 """
 
 from __future__ import annotations
@@ -66,22 +67,60 @@ def _pct(values: list[float], q: float) -> float | None:
     return round(float(np.percentile(values, q)), 1) if values else None
 
 
+# the audience that only counts frames runs in processes of at most this many subscribers,
+# and the one that decodes and reads the capture stamps in a process of its own: 30 peers' SRTP
+# and jitter buffers in one Python event loop lagged it by seconds, so the latency measured was
+# the bench's own backlog, not Janus's path (a real audience is on other machines)
+AUDIENCE_PER_PROCESS = 10
+
+
+def _watch_all(plans: list[WatchPlan]) -> list[tuple[Any, Any, Any]]:
+    started = []
+    for plan in plans:
+        started.append(watch_in_process(plan))
+    for plan, (_proc, _out, ready) in zip(plans, started, strict=True):
+        ready.wait(timeout=plan.timeout_s + 30)
+    return started
+
+
+def _collect(started: list[tuple[Any, Any, Any]], window_s: float) -> dict[str, Any]:
+    subs: list[dict[str, Any]] = []
+    errors: list[str] = []
+    connected = 0
+    for proc, out, _ready in started:
+        try:
+            seen = out.get(timeout=window_s + 120)
+        except queue.Empty:
+            seen = {"error": "a viewers' process did not report"}
+        proc.join(timeout=30)
+        subs += seen.get("subscribers", [])
+        connected += int(seen.get("connected") or 0)
+        got = seen.get("errors") or seen.get("error")
+        errors += got if isinstance(got, list) else ([got] if got else [])
+    return {"subscribers": subs, "connected": connected, "errors": errors[:5] or None}
+
+
 def phase(
     url: str, server_pid: int, janus_pid: int, route: str, n: int, window_s: float
 ) -> dict[str, Any]:
-    plan = WatchPlan(url, SUPERVISOR, route, ["high"] * n, decoding=1, min_frames=5,
-                     window_s=window_s, timeout_s=60.0 + n)  # fmt: skip
-    proc, out, ready = watch_in_process(plan)
-    ready.wait(timeout=plan.timeout_s + 30)
+    timeout_s = 60.0 + n
+    # the counting audience connects first and counts over a longer window, so the decoding
+    # subscriber's window (and the CPU samples) fall while all n watch
+    audience = []
+    for k in range(0, n - 1, AUDIENCE_PER_PROCESS):
+        size = min(AUDIENCE_PER_PROCESS, n - 1 - k)
+        audience.append(WatchPlan(url, SUPERVISOR, route, ["high"] * size, decoding=0,
+                                  min_frames=5, window_s=window_s + 20.0,
+                                  timeout_s=timeout_s))  # fmt: skip
+    started = _watch_all(audience)
+    decoding = WatchPlan(url, SUPERVISOR, route, ["high"], decoding=1, min_frames=5,
+                         window_s=window_s, timeout_s=timeout_s)  # fmt: skip
+    started += _watch_all([decoding])
     cpu0, jcpu0, t0 = proctree.cpu_s(server_pid), proctree.cpu_s(janus_pid), time.monotonic()
     time.sleep(max(1.0, window_s - 1.0))
     cpu1, jcpu1, t1 = proctree.cpu_s(server_pid), proctree.cpu_s(janus_pid), time.monotonic()
     state = httpx.get(f"{url}/api/state", headers=auth(OPERATOR), timeout=10).json()
-    try:
-        seen = out.get(timeout=window_s + 120)
-    except queue.Empty:
-        seen = {"error": "the viewers' process did not report"}
-    proc.join(timeout=30)
+    seen = _collect(started, window_s + 20.0)
     subs = seen.get("subscribers", [])
     fps = [min(s["fps_per_eye"]) for s in subs]
     latencies = [v for s in subs if s["decoded"] for v in s["latencies_ms"]]
@@ -89,7 +128,8 @@ def phase(
         "phase": f"{route}_{n}",
         "route": route,
         "subscribers": n,
-        "connected": seen.get("connected"),
+        "connected": seen["connected"],
+        "watcher_processes": len(started),
         "console_cpu_frac": round((cpu1 - cpu0) / (t1 - t0), 3),
         "janus_cpu_frac": round((jcpu1 - jcpu0) / (t1 - t0), 3) if route == "janus" else None,
         "fps_min": min(fps) if fps else 0.0,
@@ -98,7 +138,7 @@ def phase(
         "latency_ms_p95": _pct(latencies, 95),
         "period_ms_p99": state["loop"]["period_ms_p99"],
         "upstream_tracks": _upstream(state),
-        "errors": seen.get("errors") or seen.get("error"),
+        "errors": seen["errors"],
     }
 
 
