@@ -41,16 +41,21 @@ def scan(client: TestClient, scan_id: int) -> dict[str, Any]:
     return r.json()  # type: ignore[no-any-return]
 
 
-def start_scan(c: TestClient, body: dict[str, Any]) -> int:
+def post_scan(c: TestClient, body: dict[str, Any]) -> Any:
     """POST /api/scans as a tester should: scans are rate limited (config/limits.toml), so a
-    429 is waited out for its Retry-After."""
+    429 is waited out for its Retry-After. The first other answer."""
     for _ in range(20):
         r = c.post("/api/scans", headers=OP, json=body)
         if r.status_code != 429:
-            assert r.status_code == 202, r.json()
-            return int(r.json()["id"])
+            return r
         time.sleep(float(r.headers.get("Retry-After", "1")))
     raise AssertionError("still rate limited")
+
+
+def start_scan(c: TestClient, body: dict[str, Any]) -> int:
+    r = post_scan(c, body)
+    assert r.status_code == 202, r.json()
+    return int(r.json()["id"])
 
 
 def finished(client: TestClient, scan_id: int, timeout_s: float = 30.0) -> dict[str, Any]:
@@ -210,15 +215,7 @@ def test_a_local_scan_centres_where_asked_even_while_the_ptu_is_still_on_its_way
     assert done["reading_count"] == 5 * 3
 
 
-def test_a_local_scans_centre_is_checked_before_anything_moves(client: TestClient) -> None:
-    def post(body: dict[str, Any]) -> Any:  # scans are rate limited: wait out a 429
-        for _ in range(20):
-            r = client.post("/api/scans", headers=OP, json=body)
-            if r.status_code != 429:
-                return r
-            time.sleep(float(r.headers.get("Retry-After", "1")))
-        raise AssertionError("still rate limited")
-
+def test_a_bad_local_scan_centre_is_refused_and_starts_no_scan(client: TestClient) -> None:
     listed = lambda: [s["id"] for s in client.get("/api/scans", headers=SUP).json()["scans"]]  # noqa: E731
     before = listed()
     for body, field in [
@@ -228,7 +225,7 @@ def test_a_local_scans_centre_is_checked_before_anything_moves(client: TestClien
         ({"kind": "local", "centre_pan_rad": 9.0, "centre_tilt_rad": 0.0}, "centre_pan_rad"),
         ({"kind": "local", "centre_pan_rad": 0.0, "centre_tilt_rad": -9.0}, "centre_tilt_rad"),
     ]:
-        r = post(body)
+        r = post_scan(client, body)
         assert r.status_code == 422, (body, r.text)
         assert field in r.text, (body, r.text)
     assert listed() == before  # no scan was created

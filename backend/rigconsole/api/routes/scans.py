@@ -67,7 +67,8 @@ class ScanRequest(StrictBody):
     )
 
     def centre_rad(self) -> tuple[float, float] | None:
-        """The local grid's explicit centre; a typed 400 when half given or on a main scan."""
+        """The local grid's explicit centre; a typed 422 (``BadRequest``) when only half is
+        given or the scan is a main one (the PTU's limits are the scanner's to check)."""
         pan, tilt = self.centre_pan_rad, self.centre_tilt_rad
         if pan is None and tilt is None:
             return None
